@@ -247,25 +247,29 @@ def optimize_field(
     gen = torch.Generator().manual_seed(config.seed)
     result = OptimizeResult(trained)
     t0 = time.perf_counter()
-    for step in range(config.iterations):
-        ctx = StepContext(step, trained, mesh, config, gen)
-        opt.zero_grad(set_to_none=True)
-        total = None
-        record: dict[str, float] = {}
-        for term in terms:
-            if not schedule.active(kinds.get(term.name, term.name), step):
-                continue
-            value = term(ctx)
-            if value is None:
-                continue
-            record[term.name] = float(value.detach())
-            total = value if total is None else total + value
-        if total is not None:
-            total.backward()
-            opt.step()
-        result.losses.append(record)
-        if on_step is not None:
-            on_step(step + 1, config.iterations, record)
+    # Terms may draw from the global RNG (a VAE encoder samples its posterior): seed it too, and
+    # leave the caller's state as it was.
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(config.seed)
+        for step in range(config.iterations):
+            ctx = StepContext(step, trained, mesh, config, gen)
+            opt.zero_grad(set_to_none=True)
+            total = None
+            record: dict[str, float] = {}
+            for term in terms:
+                if not schedule.active(kinds.get(term.name, term.name), step):
+                    continue
+                value = term(ctx)
+                if value is None:
+                    continue
+                record[term.name] = float(value.detach())
+                total = value if total is None else total + value
+            if total is not None:
+                total.backward()
+                opt.step()
+            result.losses.append(record)
+            if on_step is not None:
+                on_step(step + 1, config.iterations, record)
     result.seconds = time.perf_counter() - t0
     trained.eval()
     return result

@@ -146,7 +146,17 @@ def render_light_condition(
             ]
         )
     s = int(supersample)
-    surf = surface(mesh, cameras, height * s, width * s, backend)
+    image = condition_image(surface(mesh, cameras, height * s, width * s, backend), cameras, light, mode)
+    return downsample(image, s) if s > 1 else image
+
+
+def condition_image(surf: Surface, cameras: Cameras, light, mode: str = "light") -> torch.Tensor:
+    """The conditioning image of :func:`render_light_condition` from an already rasterised
+    ``surf`` (one per camera of ``cameras``): (N, H, W, 3) float32 in [0, 1]; no supersampling.
+
+    The SDS loop rasterises each random view once and derives both the render and this image.
+    """
+    check_choice("mode", mode, CONDITION_MODES)
     m = surf.mask[..., None].float()
     if mode == "light":
         # Shade only the covered pixels; the background stays black.
@@ -162,8 +172,7 @@ def render_light_condition(
         r = cameras.world_to_cam[:, None, None, :3, :3]
         n_cam = (r @ surf.normals[..., None])[..., 0]
         image = (0.5 * n_cam + 0.5) * m
-    image = image.clamp(0.0, 1.0)
-    return downsample(image, s) if s > 1 else image
+    return image.clamp(0.0, 1.0)
 
 
 def _inverse_depth(depth: torch.Tensor, mask: torch.Tensor, far_value: float = 0.25) -> torch.Tensor:

@@ -6,6 +6,7 @@ from .export_glb import ExportGLB
 from .grid import GridCombine, GridSplit
 from .hashgrid_texture import HashGridTexture
 from .light_condition import RenderLightCondition
+from .light_controlnet import LightControlNetApply
 from .load_mesh import LoadMesh
 from .procedural_texture import ProceduralTexture
 from .sds_optimize import SDSOptimize
@@ -17,6 +18,7 @@ NODES = [
     EnvironmentLightNode,
     Views,
     RenderLightCondition,
+    LightControlNetApply,
     GridSplit,
     GridCombine,
     ProceduralTexture,

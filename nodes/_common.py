@@ -62,3 +62,4 @@ def progress(total: int) -> Callable[[int, int], None]:
 
 LIGHT = io.Custom("FLASHTEX_LIGHT")
 VIEWS = io.Custom("FLASHTEX_VIEWS")
+CONTROL = io.Custom("FLASHTEX_SDS_CONTROL")

@@ -1,4 +1,5 @@
-"""FlashTex SDSOptimize: train the texture field against reference views (stage 2)."""
+"""FlashTex SDSOptimize: stage 2, the texture field trained on the reference views and (with a
+diffusion model connected) score distillation at random views."""
 
 from __future__ import annotations
 
@@ -12,13 +13,121 @@ from comfy_api.latest import io
 from ..flashtex.bake import ensure_uv
 from ..flashtex.cameras import canonical_cameras
 from ..flashtex.envlight import EnvironmentLight, studio_environment
-from ..flashtex.optimize import AlbedoSmoothnessTerm, OptimizeConfig, ReconstructionTerm, optimize_field
+from ..flashtex.optimize import (
+    AlbedoSmoothnessTerm,
+    OptimizeConfig,
+    ReconstructionTerm,
+    Schedule,
+    optimize_field,
+)
 from ..flashtex.preview import to_pil
 from ..flashtex.render import RenderMesh
-from ._common import CATEGORY, LIGHT, MESH, TEXTURE, VIEWS, node_errors
+from ..flashtex.sds import VIEW_NAMES, SDSConfig, SDSTerm
+from ._common import CATEGORY, CONTROL, LIGHT, MESH, TEXTURE, VIEWS, node_errors
+from ._guidance import ComfyGuidance
 
 NAME = "FlashTex SDSOptimize"
 D = OptimizeConfig()
+S = SDSConfig()
+
+
+def _sds_term(model, positive, negative, vae, sds_control, clip, prompt, cfg, light, views, **knobs):
+    if positive is None or negative is None or vae is None:
+        raise ValueError("with a model connected, connect positive, negative and vae too")
+    positives = positive
+    if clip is not None and prompt.strip():
+        positives = {
+            name: clip.encode_from_tokens_scheduled(clip.tokenize(f"{prompt.strip()}, {name} view"))
+            for name in VIEW_NAMES
+        }
+    guidance = ComfyGuidance(model, positives, negative, vae, cfg, sds_control)
+    mode = sds_control.mode if sds_control is not None else None
+    config = SDSConfig(
+        condition_mode=mode,
+        shading="pbr" if mode in (None, "light") else "albedo",
+        view_prompts=isinstance(positives, dict),
+        **knobs,
+    )
+    return SDSTerm(guidance, light, config, canonical=views)
+
+
+def _sds_inputs() -> list:
+    """The diffusion side of stage 2; all optional, so graphs without a model keep working."""
+    f = io.Float.Input
+    return [
+        io.Model.Input("model", optional=True, tooltip="SD1.5-family MODEL (any fine-tune): turns on SDS."),
+        io.Conditioning.Input(
+            "positive", optional=True, tooltip="From LightControlNetApply (or a text encode)."
+        ),
+        io.Conditioning.Input("negative", optional=True),
+        io.Vae.Input(
+            "vae", optional=True, tooltip="Encoder for SDS: TAESD (vae_approx) is ~5x faster than the SD VAE."
+        ),
+        CONTROL.Input(
+            "sds_control", optional=True, tooltip="From LightControlNetApply: re-renders its image per view."
+        ),
+        io.Clip.Input(
+            "clip", optional=True, tooltip="With prompt: adds 'front/side/back view' per SDS view."
+        ),
+        io.String.Input("prompt", multiline=True, default="", optional=True),
+        f(
+            "cfg",
+            default=50.0,
+            min=1.0,
+            max=200.0,
+            step=0.5,
+            optional=True,
+            tooltip="SDS guidance scale (paper: 50).",
+        ),
+        f("lambda_sds", default=S.lambda_sds, min=0.0, max=1e4, optional=True),
+        f(
+            "t_max",
+            default=S.t_max,
+            min=0.001,
+            max=0.999,
+            step=0.001,
+            optional=True,
+            tooltip="Noise level at the first SDS step.",
+        ),
+        f(
+            "t_min",
+            default=S.t_min,
+            min=0.001,
+            max=0.999,
+            step=0.001,
+            optional=True,
+            tooltip="Noise level at the last step.",
+        ),
+        f(
+            "grad_clip",
+            default=S.grad_clip,
+            min=0.0,
+            max=10.0,
+            step=0.01,
+            optional=True,
+            tooltip="0: no clipping.",
+        ),
+        f(
+            "control_strength_start",
+            default=S.control_strength_start,
+            min=0.0,
+            max=2.0,
+            step=0.01,
+            optional=True,
+        ),
+        f("control_strength_end", default=S.control_strength_end, min=0.0, max=2.0, step=0.01, optional=True),
+        io.Int.Input(
+            "batch_size", default=S.batch_size, min=1, max=16, optional=True, tooltip="Views per SDS step."
+        ),
+        io.Int.Input(
+            "warmup",
+            default=D.warmup,
+            min=0,
+            max=10000,
+            optional=True,
+            tooltip="Reconstruction-only steps first.",
+        ),
+    ]
 
 
 class SDSOptimize(io.ComfyNode):
@@ -28,9 +137,10 @@ class SDSOptimize(io.ComfyNode):
             node_id="FlashTexSDSOptimize",
             display_name=NAME,
             category=CATEGORY,
-            description="Stage 2: optimise a copy of the texture so renders at the reference views match "
-            "the reference images (reconstruction + albedo smoothness). The mesh output carries the UVs "
-            "the bump was trained on: wire it into BakeUV.",
+            description="Stage 2: optimise a copy of the texture so renders at the reference views match the "
+            "reference images. With a model, positive, negative and vae connected, steps after the warm-up "
+            "alternate with score distillation at random views under a randomly turned light. The mesh "
+            "output carries the UVs the bump was trained on: wire it into BakeUV.",
             inputs=[
                 MESH.Input("mesh"),
                 TEXTURE.Input("texture"),
@@ -48,6 +158,7 @@ class SDSOptimize(io.ComfyNode):
                 LIGHT.Input(
                     "light", optional=True, tooltip="The reference light (default: built-in studio)."
                 ),
+                *_sds_inputs(),
             ],
             outputs=[TEXTURE.Output("trained_texture"), MESH.Output("mesh_with_uv")],
         )
@@ -67,6 +178,16 @@ class SDSOptimize(io.ComfyNode):
         seed,
         views=None,
         light=None,
+        model=None,
+        positive=None,
+        negative=None,
+        vae=None,
+        sds_control=None,
+        clip=None,
+        prompt="",
+        cfg=50.0,
+        warmup=D.warmup,
+        **sds_knobs,
     ) -> io.NodeOutput:
         if not isinstance(texture, torch.nn.Module):
             raise ValueError(
@@ -86,17 +207,39 @@ class SDSOptimize(io.ComfyNode):
                 lambda_reg=lambda_reg,
                 jitter_deg=jitter_deg,
                 seed=seed,
+                warmup=warmup,
             )
-            recon = ReconstructionTerm(reference_views.cpu().clone(), views, light)
             rm = RenderMesh.from_mesh(uv_mesh)
+            terms = [
+                ReconstructionTerm(reference_views.cpu().clone(), views, light),
+                AlbedoSmoothnessTerm(rm),
+            ]
+            if model is not None:
+                terms.append(
+                    _sds_term(
+                        model,
+                        positive,
+                        negative,
+                        vae,
+                        sds_control,
+                        clip,
+                        prompt,
+                        cfg,
+                        light,
+                        views,
+                        **sds_knobs,
+                    )
+                )
             bar = comfy.utils.ProgressBar(iterations)
 
             def on_step(step: int, total: int, losses: dict) -> None:
                 comfy.model_management.throw_exception_if_processing_interrupted()
                 preview = None
                 if step % 10 == 0 or step == total:
-                    preview = ("JPEG", to_pil(recon.last_render[0]), 512)
+                    shown = terms[2] if "sds" in losses else terms[0]
+                    preview = ("JPEG", to_pil(shown.last_render[0]), 512)
                 bar.update_absolute(step, total, preview)
 
-            result = optimize_field(texture, rm, [recon, AlbedoSmoothnessTerm(rm)], config, on_step=on_step)
+            schedule = Schedule(warmup=warmup, alternate=model is not None)
+            result = optimize_field(texture, rm, terms, config, schedule, on_step=on_step)
         return io.NodeOutput(result.field, uv_mesh)

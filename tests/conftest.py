@@ -18,6 +18,7 @@ PACK_NODES = (
     "FlashTexRenderTurntable",
     "FlashTexHashGridTexture",
     "FlashTexSDSOptimize",
+    "FlashTexLightControlNetApply",
 )
 
 

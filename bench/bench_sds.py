@@ -1,0 +1,132 @@
+"""Benchmark: one SDS iteration of stage 2 split into diffusion calls, encoder and the pack's own work.
+
+A full-size SD1.5 UNet and SD1.5 ControlNet (random weights, fp32 on CPU, built by
+tests/sd_test_models.py) run through the pack's ComfyUI guidance adapter (CFGGuider, CFG 50,
+one call per iteration on a batch of 4 views at 512^2, i.e. 8 UNet + ControlNet evaluations);
+the encoder is TAESD (random weights, the pack's recommended fast encoder). Per iteration,
+medians over ``--steps``:
+
+- diffusion: ``predict_noise`` (UNet + ControlNet with CFG, through ComfyUI)
+- encoder: TAESD forward, plus its share of the backward pass (timed by a separate backward
+  through the encoder alone on the same batch)
+- pack: everything else (random views, rasterising, conditioning render, field, shading,
+  field backward, Adam)
+
+    .venv/bin/python bench/bench_sds.py [--resolution 512] [--steps 3] [--threads 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
+
+import comfy_inproc  # noqa: E402
+import sd_test_models  # noqa: E402
+
+from flashtex.cameras import canonical_cameras  # noqa: E402
+from flashtex.envlight import EnvironmentLight, studio_environment  # noqa: E402
+from flashtex.hashgrid import HashGridField  # noqa: E402
+from flashtex.optimize import OptimizeConfig, StepContext  # noqa: E402
+from flashtex.render import RenderMesh, render_light_condition  # noqa: E402
+from flashtex.samples import vase_mesh  # noqa: E402
+from flashtex.sds import SDSConfig, SDSTerm  # noqa: E402
+
+
+class Timed:
+    """Wraps a guidance object and records the seconds spent in each of its methods."""
+
+    def __init__(self, inner) -> None:
+        self.inner = inner
+        self.seconds = {"encode": 0.0, "predict_noise": 0.0}
+        self.latents = None
+
+    def encode(self, images):
+        t = time.perf_counter()
+        self.latents = self.inner.encode(images)
+        self.seconds["encode"] += time.perf_counter() - t
+        return self.latents
+
+    def alpha_bar(self, t):
+        return self.inner.alpha_bar(t)
+
+    def predict_noise(self, *args):
+        t = time.perf_counter()
+        out = self.inner.predict_noise(*args)
+        self.seconds["predict_noise"] += time.perf_counter() - t
+        return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--resolution", type=int, default=512)
+    ap.add_argument("--steps", type=int, default=3)
+    ap.add_argument("--threads", type=int, default=torch.get_num_threads())
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    comfy_inproc.add_comfy_to_path()
+    g = comfy_inproc.guidance_module()
+
+    t0 = time.perf_counter()
+    model = sd_test_models.full_sd15_unet_patcher()
+    control_net = sd_test_models.full_sd15_controlnet()
+    vae = sd_test_models.taesd_vae()
+    print(f"built random full-size SD1.5 UNet + ControlNet + TAESD in {time.perf_counter() - t0:.1f} s")
+
+    mesh = RenderMesh.from_mesh(vase_mesh())
+    light = EnvironmentLight(studio_environment())
+    res = args.resolution
+    sheet = render_light_condition(mesh, canonical_cameras(), light, res, res)
+    gen = torch.Generator().manual_seed(0)
+    positive = [[torch.randn(1, 77, 768, generator=gen), {}]]
+    negative = [[torch.randn(1, 77, 768, generator=gen), {}]]
+    control = g.SDSControl(control_net, "light")
+    positive, negative = g.apply_controlnet(positive, negative, control, sheet, 1.0, (0.0, 1.0))
+    guidance = Timed(g.ComfyGuidance(model, positive, negative, vae, 50.0, control))
+
+    field = HashGridField()
+    opt = torch.optim.Adam(field.parameters(), lr=0.01)
+    config = OptimizeConfig(resolution=res, iterations=400)
+    term = SDSTerm(guidance, light, SDSConfig(canonical_every=0))
+    rows = []
+    for step in range(args.steps + 1):  # the first step loads models and warms caches
+        guidance.seconds = {"encode": 0.0, "predict_noise": 0.0}
+        t = time.perf_counter()
+        opt.zero_grad(set_to_none=True)
+        loss = term(StepContext(60 + step, field, mesh, config, gen))
+        loss.backward()
+        opt.step()
+        total = time.perf_counter() - t
+        # The encoder's part of the backward pass, timed alone on a fresh forward of the same batch.
+        image = term.last_render.clone().requires_grad_(True)
+        tb = time.perf_counter()
+        guidance.inner.encode(image).sum().backward()
+        encoder_bwd = time.perf_counter() - tb
+        row = {
+            "total": total,
+            "diffusion": guidance.seconds["predict_noise"],
+            "encoder": guidance.seconds["encode"] + encoder_bwd,
+        }
+        row["pack"] = total - row["diffusion"] - row["encoder"]
+        if step:
+            rows.append(row)
+        print(f"step {step}: " + ", ".join(f"{k} {v:.2f} s" for k, v in row.items()), flush=True)
+
+    med = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
+    print(f"\nmedians over {len(rows)} SDS iterations, batch 4 at {res}^2, {args.threads} threads:")
+    for k in ("diffusion", "encoder", "pack", "total"):
+        print(f"  {k:10s} {med[k]:8.2f} s  {100 * med[k] / med['total']:5.1f} %")
+    print(f"pack share {100 * med['pack'] / med['total']:.1f} % (target <= 10 %)")
+    print(f"peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20:.2f} GiB")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,60 @@
+"""FlashTex LightControlNetApply: a ControlNet with a light-conditioning (or depth) image, for
+stage 1, plus what SDSOptimize needs to re-render the conditioning at every SDS view."""
+
+from __future__ import annotations
+
+from comfy_api.latest import io
+
+from ..flashtex.render import CONDITION_MODES
+from ._common import CATEGORY, CONTROL, node_errors
+from ._guidance import SDSControl, apply_controlnet
+
+NAME = "FlashTex LightControlNetApply"
+
+
+class LightControlNetApply(io.ComfyNode):
+    @classmethod
+    def define_schema(cls) -> io.Schema:
+        return io.Schema(
+            node_id="FlashTexLightControlNetApply",
+            display_name=NAME,
+            category=CATEGORY,
+            description="Apply a ControlNet (LightControlNet, or a stock depth/normal ControlNet) with the "
+            "RenderLightCondition sheet to positive and negative conditioning, as Apply ControlNet does. "
+            "The sds_control output lets SDSOptimize render a new conditioning image for every view.",
+            inputs=[
+                io.Conditioning.Input("positive"),
+                io.Conditioning.Input("negative"),
+                io.ControlNet.Input("control_net"),
+                io.Image.Input("image", tooltip="The conditioning sheet from RenderLightCondition."),
+                io.Combo.Input(
+                    "mode",
+                    options=list(CONDITION_MODES),
+                    default="light",
+                    tooltip="What the image shows (the RenderLightCondition mode): SDSOptimize renders the "
+                    "same kind per view. light: LightControlNet (relightable); depth: depth ControlNet.",
+                ),
+                io.Float.Input("strength", default=1.0, min=0.0, max=10.0, step=0.01),
+                io.Float.Input("start_percent", default=0.0, min=0.0, max=1.0, step=0.001),
+                io.Float.Input("end_percent", default=1.0, min=0.0, max=1.0, step=0.001),
+                io.Vae.Input("vae", optional=True, tooltip="Only for ControlNets that need one."),
+            ],
+            outputs=[
+                io.Conditioning.Output("positive_out", display_name="positive"),
+                io.Conditioning.Output("negative_out", display_name="negative"),
+                CONTROL.Output("sds_control"),
+            ],
+        )
+
+    @classmethod
+    def execute(
+        cls, positive, negative, control_net, image, mode, strength, start_percent, end_percent, vae=None
+    ) -> io.NodeOutput:
+        with node_errors(NAME):
+            if start_percent > end_percent:
+                raise ValueError(f"start_percent ({start_percent}) is after end_percent ({end_percent})")
+            control = SDSControl(control_net, mode, vae)
+            pos, neg = apply_controlnet(
+                positive, negative, control, image, strength, (start_percent, end_percent)
+            )
+        return io.NodeOutput(pos, neg, control)

@@ -1,0 +1,150 @@
+"""flashtex.sds: schedules, weighting, the SDS loss's gradient and the SDS term on a small mesh.
+
+The diffusion model is stood in for by :class:`PoolGuidance`, a differentiable 8x average-pool
+"encoder" and a noise prediction that depends on the latents, the time and the control image;
+the real ComfyUI adapter is tested in tests/nodes/test_guidance.py.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+import torch.nn.functional as F
+import trimesh
+
+from flashtex.cameras import orbit_cameras
+from flashtex.envlight import EnvironmentLight, studio_environment
+from flashtex.hashgrid import HashGridConfig, HashGridField
+from flashtex.mesh import Mesh
+from flashtex.optimize import OptimizeConfig, StepContext
+from flashtex.render import RenderMesh
+from flashtex.sds import SDSConfig, SDSTerm, annealed, sds_loss, sds_weight, view_names
+
+
+class PoolGuidance:
+    """Latents = 8x average pool of the image (4 channels: RGB and luminance)."""
+
+    def __init__(self) -> None:
+        self.calls: list[dict] = []
+
+    def encode(self, images: torch.Tensor) -> torch.Tensor:
+        x = F.avg_pool2d(images.movedim(-1, 1), 8)
+        return torch.cat([x, x.mean(1, keepdim=True)], 1)
+
+    def alpha_bar(self, t: float) -> float:
+        return math.cos(0.5 * math.pi * t) ** 2
+
+    def predict_noise(self, latents, t, noise, control_image, control_strength, view_names):
+        self.calls.append({"t": t, "strength": control_strength, "names": view_names, "image": control_image})
+        eps = noise + 0.5 * latents - 0.1
+        if control_image is not None:
+            hint = F.avg_pool2d(control_image.movedim(-1, 1), 8)
+            eps = eps + control_strength * torch.cat([hint, hint[:, :1]], 1)
+        return eps
+
+
+@pytest.fixture(scope="module")
+def ball() -> RenderMesh:
+    m = trimesh.creation.icosphere(subdivisions=2)
+    return RenderMesh.from_mesh(Mesh(m.vertices.astype("float32") * 0.8, m.faces.astype("int64")))
+
+
+def small_field(seed: int = 0) -> HashGridField:
+    torch.manual_seed(seed)
+    return HashGridField(HashGridConfig(levels=4, log2_table_size=10, hidden=16))
+
+
+def context(mesh, field, step=60, iterations=100, seed=0) -> StepContext:
+    config = OptimizeConfig(iterations=iterations, resolution=32, warmup=50)
+    return StepContext(step, field, mesh, config, torch.Generator().manual_seed(seed))
+
+
+def test_schedules_and_weight():
+    assert annealed(0.0, 0.1, 0.02) == pytest.approx(0.1)
+    assert annealed(1.0, 0.1, 0.02) == pytest.approx(0.02)
+    assert annealed(0.5, 1.0, 0.0) == pytest.approx(0.5)
+    assert annealed(2.0, 1.0, 0.0) == 0.0
+    assert sds_weight(0.81) == pytest.approx(0.9 * 0.19)
+    with pytest.raises(ValueError, match="alpha_bar"):
+        sds_weight(0.0)
+
+
+def test_view_names_follow_azimuth():
+    cams = orbit_cameras([0.0, 30.0, 90.0, -75.0, 180.0, 200.0, 359.0], [0.0] * 7)
+    assert view_names(cams) == ["front", "front", "side", "side", "back", "back", "front"]
+
+
+def test_sds_loss_gradient_is_clipped_weighted_residual():
+    g = torch.Generator().manual_seed(0)
+    latents = torch.randn(2, 4, 3, 3, generator=g, requires_grad=True)
+    eps, noise = torch.randn(2, 4, 3, 3, generator=g), torch.randn(2, 4, 3, 3, generator=g)
+    sds_loss(latents, eps, noise, 0.3, 0.1).backward()
+    expected = (0.3 * (eps - noise)).clamp(-0.1, 0.1) / 2
+    torch.testing.assert_close(latents.grad, expected)
+    with pytest.raises(ValueError, match="one shape"):
+        sds_loss(latents, eps[:1], noise, 0.3, 0.1)
+
+
+def test_config_checks():
+    with pytest.raises(ValueError, match="t_min"):
+        SDSConfig(t_min=0.2, t_max=0.1).validate()
+    with pytest.raises(ValueError, match="condition_mode"):
+        SDSConfig(condition_mode="canny").validate()
+
+
+def test_gradient_reaches_the_field_and_depends_on_the_control_image(ball):
+    light = EnvironmentLight(studio_environment(32))
+    grads = []
+    for mode in ("light", "depth"):
+        field = small_field()
+        term = SDSTerm(PoolGuidance(), light, SDSConfig(condition_mode=mode, batch_size=2, canonical_every=0))
+        loss = term(context(ball, field))
+        loss.backward()
+        g = torch.cat([p.grad.flatten() for p in field.parameters() if p.grad is not None])
+        assert torch.isfinite(g).all() and g.abs().sum() > 0
+        grads.append(g)
+        assert term.last_condition.shape == (2, 32, 32, 3)
+    # Same views, light and noise (same seed); only the conditioning image differs.
+    assert not torch.allclose(grads[0], grads[1])
+
+
+def test_schedule_canonical_views_and_view_prompts(ball):
+    guidance = PoolGuidance()
+    light = EnvironmentLight(studio_environment(32))
+    term = SDSTerm(guidance, light, SDSConfig(batch_size=2, view_prompts=True))
+    field = small_field()
+    steps = [50, 52, 54, 56, 99]
+    for step in steps:
+        term(context(ball, field, step=step))
+    ts = [c["t"] for c in guidance.calls]
+    assert ts[0] == pytest.approx(0.1) and ts[-1] == pytest.approx(0.02)
+    assert all(a > b for a, b in zip(ts, ts[1:], strict=False))
+    assert guidance.calls[0]["strength"] == pytest.approx(1.0)
+    assert guidance.calls[-1]["strength"] == pytest.approx(0.0)
+    # The 4th SDS call is at the four canonical views (front, back, side, side).
+    assert guidance.calls[3]["names"] == ["front", "back", "side", "side"]
+    assert len(guidance.calls[0]["names"]) == 2
+
+
+def test_albedo_shading_ignores_the_light(ball):
+    field = small_field()
+    images = []
+    for intensity in (1.0, 3.0):
+        light = EnvironmentLight(studio_environment(32), intensity=intensity)
+        term = SDSTerm(
+            PoolGuidance(), light, SDSConfig(shading="albedo", condition_mode="depth", canonical_every=1)
+        )
+        term(context(ball, field))
+        images.append(term.last_render)
+    torch.testing.assert_close(images[0], images[1])
+
+
+def test_same_seed_same_loss(ball):
+    light = EnvironmentLight(studio_environment(32))
+    values = []
+    for _ in range(2):
+        term = SDSTerm(PoolGuidance(), light, SDSConfig(batch_size=2))
+        values.append(float(term(context(ball, small_field(), seed=3)).detach()))
+    assert values[0] == values[1]
