@@ -1,0 +1,357 @@
+"""A small client for ComfyUI's HTTP API, standard library only (no ComfyUI import).
+
+It speaks the same endpoints the ComfyUI frontend uses::
+
+    POST /upload/image   multipart ``image`` (any file type, meshes too) -> {"name", "subfolder", "type"}
+    POST /prompt         {"prompt": API graph, "client_id"} -> {"prompt_id", "number", "node_errors"}
+    GET  /prompt         {"exec_info": {"queue_remaining": N}}
+    GET  /history/<id>   {id: {"prompt", "outputs", "status": {"status_str", "completed", "messages"}}}
+    GET  /view           a file from output/ (or input/, temp/)
+    GET  /object_info    every node's inputs, with the options of each combo (model files, ...)
+    POST /queue          {"delete": [prompt ids]}
+    POST /interrupt      {"prompt_id": id} stops that prompt if it is running
+
+Progress is followed by polling ``/history``; no websocket is needed.
+"""
+
+from __future__ import annotations
+
+import http.client
+import json
+import os
+import time
+import urllib.error
+import urllib.parse
+import urllib.request
+import uuid
+from pathlib import Path
+from typing import Any
+
+DEFAULT_URL = "http://127.0.0.1:8188"
+_LOOPBACK = {"127.0.0.1", "localhost", "::1", "[::1]"}
+
+START_HINT = (
+    "start ComfyUI in its folder with `python main.py --listen 127.0.0.1` (add `--port N` for another "
+    "port) and pass its address with --server http://127.0.0.1:N"
+)
+
+
+class ComfyError(RuntimeError):
+    """ComfyUI refused a request, reported an error, or could not be reached."""
+
+
+class ServerUnreachable(ComfyError):
+    """Nothing answers at the server's address (connection refused, timeout, broken connection)."""
+
+    def __init__(self, url: str, reason: str) -> None:
+        self.url = url
+        self.reason = reason
+        super().__init__(f"no ComfyUI answers at {url} ({reason}); {START_HINT}")
+
+
+class PromptRejected(ComfyError):
+    """``POST /prompt`` refused the graph (HTTP 400, or node errors in the validation)."""
+
+    def __init__(self, error: Any, node_errors: dict | None, status: int = 400) -> None:
+        self.error = error
+        self.node_errors = node_errors or {}
+        self.status = status
+        super().__init__("ComfyUI refused the workflow: " + format_prompt_error(error, self.node_errors))
+
+
+class ExecutionFailed(ComfyError):
+    """A queued prompt stopped with an ``execution_error`` (or was interrupted)."""
+
+    def __init__(self, prompt_id: str, details: dict) -> None:
+        self.prompt_id = prompt_id
+        self.details = details
+        super().__init__(format_execution_error(details))
+
+
+class PromptTimeout(ComfyError, TimeoutError):
+    """A prompt did not finish in the time given to :meth:`ComfyClient.wait`."""
+
+
+def format_prompt_error(error: Any, node_errors: dict | None) -> str:
+    """One readable text from the ``error`` and ``node_errors`` of a refused ``POST /prompt``."""
+    parts = []
+    if isinstance(error, dict):
+        text = error.get("message") or error.get("type") or ""
+        details = error.get("details")
+        parts.append(f"{text}: {details}" if details and details != text else str(text))
+    elif error:
+        parts.append(str(error))
+    for node_id, entry in sorted((node_errors or {}).items(), key=lambda kv: _node_sort_key(kv[0])):
+        class_type = entry.get("class_type", "?") if isinstance(entry, dict) else "?"
+        errors = entry.get("errors", []) if isinstance(entry, dict) else []
+        for err in errors or [{}]:
+            message = err.get("message", "error")
+            details = err.get("details")
+            parts.append(f"node {node_id} ({class_type}): {message}" + (f" [{details}]" if details else ""))
+    return "; ".join(p for p in parts if p) or "no details given"
+
+
+def format_execution_error(details: dict) -> str:
+    """The node, its type and the exception message of an ``execution_error`` history message."""
+    if not details:
+        return "the prompt failed without an error message"
+    message = str(details.get("exception_message") or details.get("message") or "").strip()
+    node = details.get("node_id")
+    if not message:  # execution_interrupted carries no message
+        message = "interrupted" if node is not None else json.dumps(details)
+    kind = details.get("exception_type")
+    if kind and kind not in ("ValueError", "RuntimeError", "Exception") and not message.startswith(kind):
+        message = f"{kind}: {message}"
+    return (f"node {node} ({details.get('node_type', '?')}): " if node is not None else "") + message
+
+
+def _node_sort_key(node_id: str) -> tuple:
+    return (0, int(node_id), "") if str(node_id).isdigit() else (1, 0, str(node_id))
+
+
+class ComfyClient:
+    """Talk to one ComfyUI server at ``url`` (e.g. ``http://127.0.0.1:8188``)."""
+
+    def __init__(self, url: str = DEFAULT_URL, request_timeout: float = 60.0) -> None:
+        url = url.strip().rstrip("/")
+        if "://" not in url:
+            url = "http://" + url
+        parsed = urllib.parse.urlsplit(url)
+        if parsed.scheme not in ("http", "https") or not parsed.netloc:
+            raise ValueError(f"{url!r} is not a server address; give one like {DEFAULT_URL}")
+        self.url = url
+        self.request_timeout = request_timeout
+        # A proxy from the environment must not catch loopback traffic (no_proxy rarely lists it).
+        handlers = [urllib.request.ProxyHandler({})] if parsed.hostname in _LOOPBACK else []
+        self._opener = urllib.request.build_opener(*handlers)
+
+    def __repr__(self) -> str:
+        return f"ComfyClient({self.url!r})"
+
+    # -- HTTP plumbing -------------------------------------------------------------------------
+
+    def _open(
+        self,
+        method: str,
+        path: str,
+        body: bytes | None = None,
+        headers: dict | None = None,
+        params: dict | None = None,
+        timeout: float | None = None,
+    ):
+        url = self.url + path + ("?" + urllib.parse.urlencode(params) if params else "")
+        req = urllib.request.Request(url, data=body, method=method, headers=headers or {})
+        try:
+            return self._opener.open(req, timeout=timeout or self.request_timeout)
+        except urllib.error.HTTPError:
+            raise
+        except urllib.error.URLError as exc:
+            raise ServerUnreachable(self.url, str(exc.reason)) from exc
+        except (OSError, ValueError, http.client.HTTPException) as exc:  # resets, timeouts, bad replies
+            raise ServerUnreachable(self.url, f"{type(exc).__name__}: {exc}") from exc
+
+    def _request(
+        self,
+        method: str,
+        path: str,
+        *,
+        json_body: Any = None,
+        body: bytes | None = None,
+        headers: dict | None = None,
+        params: dict | None = None,
+        timeout: float | None = None,
+    ) -> tuple[int, bytes]:
+        """``(status, body)``; HTTP error statuses are returned, connection failures raise."""
+        headers = dict(headers or {})
+        if json_body is not None:
+            body = json.dumps(json_body).encode()
+            headers["Content-Type"] = "application/json"
+        try:
+            with self._open(method, path, body, headers, params, timeout) as resp:
+                return resp.status, resp.read()
+        except urllib.error.HTTPError as exc:
+            with exc:
+                return exc.code, exc.read()
+        except (OSError, ValueError, http.client.HTTPException) as exc:  # dropped while reading
+            raise ServerUnreachable(self.url, f"{type(exc).__name__}: {exc}") from exc
+
+    def _json(self, method: str, path: str, **kwargs) -> Any:
+        status, data = self._request(method, path, **kwargs)
+        if status >= 400:
+            raise ComfyError(
+                f"{method} {self.url}{path}: HTTP {status}: {data[:500].decode(errors='replace')}"
+            )
+        try:
+            return json.loads(data) if data else None
+        except ValueError as exc:
+            raise ComfyError(f"{method} {self.url}{path}: the reply is not JSON (is this ComfyUI?)") from exc
+
+    # -- API -----------------------------------------------------------------------------------
+
+    def object_info(self, node_class: str | None = None) -> dict:
+        """``GET /object_info``: every node class (or one) with its inputs and combo options."""
+        return self._json(
+            "GET", "/object_info" + (f"/{urllib.parse.quote(node_class)}" if node_class else "")
+        )
+
+    def upload_file(
+        self,
+        path: str | os.PathLike,
+        subfolder: str = "",
+        overwrite: bool = True,
+        name: str | None = None,
+        type: str = "input",
+    ) -> str:
+        """Upload a file (any type: images, meshes) into ComfyUI's ``input/<subfolder>``.
+
+        Returns the name nodes refer to it by: ``"subfolder/name"``, or ``"name"`` without a
+        subfolder. ``name`` renames the upload (default: the file's own name). Without
+        ``overwrite`` ComfyUI keeps an existing file of that name and renames the upload.
+        """
+        path = Path(path)
+        filename = name or path.name
+        boundary = "----flashtex" + uuid.uuid4().hex
+        quoted = filename.replace("\\", "_").replace('"', "%22").replace("\r", "").replace("\n", "")
+        fields = {"subfolder": subfolder, "type": type, "overwrite": "true" if overwrite else "false"}
+        parts = [
+            f'--{boundary}\r\nContent-Disposition: form-data; name="{key}"\r\n\r\n{value}\r\n'.encode()
+            for key, value in fields.items()
+        ]
+        parts.append(
+            f'--{boundary}\r\nContent-Disposition: form-data; name="image"; filename="{quoted}"\r\n'
+            "Content-Type: application/octet-stream\r\n\r\n".encode()
+            + path.read_bytes()
+            + f"\r\n--{boundary}--\r\n".encode()
+        )
+        headers = {"Content-Type": f"multipart/form-data; boundary={boundary}"}
+        reply = self._json("POST", "/upload/image", body=b"".join(parts), headers=headers)
+        if not isinstance(reply, dict) or "name" not in reply:
+            raise ComfyError(f"upload of {path.name} to {self.url}: unexpected reply {reply!r}")
+        sub = reply.get("subfolder") or ""
+        return f"{sub.strip('/')}/{reply['name']}" if sub else reply["name"]
+
+    def queue(self, prompt_graph: dict, client_id: str | None = None, allow_partial: bool = False) -> str:
+        """``POST /prompt``: queue an API-format graph; returns its prompt id.
+
+        Raises:
+            PromptRejected: HTTP 400 (with ComfyUI's ``error`` and ``node_errors``), or, unless
+                ``allow_partial``, a graph ComfyUI queued with some outputs dropped for node errors
+                (that prompt is removed from the queue again).
+        """
+        payload = {"prompt": prompt_graph, "client_id": client_id or uuid.uuid4().hex}
+        status, data = self._request("POST", "/prompt", json_body=payload)
+        try:
+            body = json.loads(data) if data else {}
+        except ValueError:
+            body = {"error": data[:500].decode(errors="replace")}
+        if status >= 400:
+            if not isinstance(body, dict):
+                body = {"error": body}
+            raise PromptRejected(body.get("error", f"HTTP {status}"), body.get("node_errors"), status)
+        prompt_id = body.get("prompt_id")
+        if not prompt_id:
+            raise ComfyError(f"POST {self.url}/prompt: no prompt_id in the reply {body!r}")
+        if body.get("node_errors") and not allow_partial:
+            self.cancel(prompt_id)
+            raise PromptRejected(None, body["node_errors"], status)
+        return prompt_id
+
+    def queue_depth(self) -> int:
+        """Prompts the server has queued or running (``exec_info.queue_remaining`` of ``GET /prompt``)."""
+        body = self._json("GET", "/prompt", timeout=min(self.request_timeout, 10.0))
+        try:
+            return int(body["exec_info"]["queue_remaining"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ComfyError(f"GET {self.url}/prompt: no exec_info.queue_remaining in {body!r}") from exc
+
+    def history(self, prompt_id: str) -> dict | None:
+        """The history entry of a prompt (``prompt``, ``outputs``, ``status``), None while it is queued."""
+        body = self._json("GET", f"/history/{urllib.parse.quote(prompt_id)}")
+        return body.get(prompt_id) if isinstance(body, dict) else None
+
+    def wait(self, prompt_id: str, timeout: float = 3600.0, poll: float = 0.5) -> dict:
+        """Poll ``/history`` until the prompt finishes; returns its history entry.
+
+        Raises:
+            ExecutionFailed: the prompt ended with ``execution_error`` / ``execution_interrupted``.
+            PromptTimeout: not finished after ``timeout`` seconds (the prompt is left alone).
+            ServerUnreachable: the server went away.
+        """
+        deadline = time.monotonic() + timeout
+        while True:
+            entry = self.history(prompt_id)
+            status = (entry or {}).get("status") or {}
+            if entry and status.get("status_str") == "success" and status.get("completed", True):
+                return entry
+            if entry and status.get("status_str") == "error":
+                errors = [
+                    m[1]
+                    for m in status.get("messages", [])
+                    if isinstance(m, list | tuple)
+                    and len(m) == 2
+                    and m[0] in ("execution_error", "execution_interrupted")
+                ]
+                raise ExecutionFailed(prompt_id, errors[-1] if errors else {"message": json.dumps(status)})
+            if time.monotonic() >= deadline:
+                raise PromptTimeout(f"prompt {prompt_id} on {self.url} did not finish in {timeout:.0f} s")
+            time.sleep(max(0.0, min(poll, deadline - time.monotonic())))
+
+    def download(
+        self, filename: str, subfolder: str = "", type: str = "output", dest: str | os.PathLike = "."
+    ) -> Path:
+        """``GET /view``: save a file of the server's output (or input/temp) folder to ``dest``.
+
+        ``dest`` is a file path, or an existing folder to save under ``filename``. The file is
+        written beside its final name first and renamed, so ``dest`` never holds half a file.
+        """
+        dest = Path(dest)
+        if dest.is_dir():
+            dest = dest / Path(filename).name
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        part = dest.with_name(dest.name + f".part{os.getpid()}")
+        params = {"filename": filename, "subfolder": subfolder, "type": type}
+        where = f"{subfolder + '/' if subfolder else ''}{filename} ({type}) from {self.url}"
+        try:
+            resp = self._open("GET", "/view", params=params)
+        except urllib.error.HTTPError as exc:
+            with exc:
+                raise ComfyError(f"download of {where}: HTTP {exc.code}") from exc
+        try:
+            with resp, open(part, "wb") as f:
+                while True:
+                    try:
+                        block = resp.read(1 << 20)
+                    except (OSError, http.client.HTTPException) as exc:
+                        raise ServerUnreachable(self.url, f"download of {where} broke off: {exc}") from exc
+                    if not block:
+                        break
+                    f.write(block)
+            os.replace(part, dest)
+        finally:
+            part.unlink(missing_ok=True)
+        return dest
+
+    def interrupt(self, prompt_id: str | None = None) -> None:
+        """``POST /interrupt``: stop the running prompt (only if it is ``prompt_id``, when given)."""
+        self._json("POST", "/interrupt", json_body={"prompt_id": prompt_id} if prompt_id else {})
+
+    def cancel(self, prompt_id: str) -> None:
+        """Remove a prompt from the queue, or interrupt it if it is running; errors are ignored."""
+        try:
+            self._json("POST", "/queue", json_body={"delete": [prompt_id]})
+            self.interrupt(prompt_id)
+        except ComfyError:
+            pass
+
+
+def output_files(entry: dict, node_ids: list[str] | None = None, key: str = "3d") -> list[tuple[str, dict]]:
+    """``(node id, {"filename", "subfolder", "type"})`` for each file a finished prompt's nodes
+    reported under ``key`` in their UI output (``"3d"`` for ExportGLB, ``"images"`` for SaveImage)."""
+    outputs = entry.get("outputs") or {}
+    ids = node_ids if node_ids is not None else sorted(outputs, key=_node_sort_key)
+    found = []
+    for node_id in ids:
+        for item in (outputs.get(node_id) or {}).get(key) or []:
+            if isinstance(item, dict) and item.get("filename"):
+                found.append((node_id, item))
+    return found

@@ -1,0 +1,195 @@
+"""Where the model files of FlashTex's workflows are published, and which ComfyUI folder each goes in.
+
+:data:`MODEL_FILES` is the one publication table: keyed by the name a workflow asks ComfyUI
+for (lower case, file name only), it says what the file is, the Hugging Face repository and
+file(s) to download, the ``ComfyUI/models/<folder>`` to put it in and, where the download has
+another name, what to save it as.
+
+:func:`check_workflow` compares a workflow's loader inputs with a server's ``/object_info`` and
+:func:`format_problems` writes the report users see, all missing files at once.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class ModelFile:
+    """A published model file (or set of files)."""
+
+    title: str
+    repo: str  # Hugging Face repository
+    files: tuple[str, ...]  # file(s) to download from it
+    folder: str  # ComfyUI/models/<folder>
+    save_as: tuple[str, ...] = ()  # names to give the downloads there (default: their own)
+    note: str = ""
+
+    def urls(self) -> list[str]:
+        return [f"https://huggingface.co/{self.repo}/resolve/main/{f}" for f in self.files]
+
+
+MODEL_FILES: dict[str, ModelFile] = {
+    "lightcontrolnet.safetensors": ModelFile(
+        "LightControlNet (FlashTex)",
+        "kangled/lightcontrolnet",
+        ("diffusion_pytorch_model.safetensors",),
+        "controlnet",
+        ("lightcontrolnet.safetensors",),
+        "the repository is in diffusers layout; only this one file is needed",
+    ),
+    "v1-5-pruned-emaonly.safetensors": ModelFile(
+        "Stable Diffusion 1.5",
+        "stable-diffusion-v1-5/stable-diffusion-v1-5",
+        ("v1-5-pruned-emaonly.safetensors",),
+        "checkpoints",
+    ),
+    "dreamshaper_8_pruned.safetensors": ModelFile(
+        "DreamShaper 8 (SD1.5)", "Lykon/DreamShaper", ("DreamShaper_8_pruned.safetensors",), "checkpoints"
+    ),
+    "control_v11f1p_sd15_depth.pth": ModelFile(
+        "ControlNet 1.1 depth (SD1.5)",
+        "lllyasviel/ControlNet-v1-1",
+        ("control_v11f1p_sd15_depth.pth",),
+        "controlnet",
+    ),
+    "taesd": ModelFile(
+        "TAESD (tiny SD1.5 autoencoder)",
+        "madebyollin/taesd",
+        ("taesd_encoder.pth", "taesd_decoder.pth"),
+        "vae_approx",
+        note="VAELoader lists 'taesd' once both files are in models/vae_approx",
+    ),
+}
+
+# Loader inputs whose options are files of a models/ folder: (node class, input) -> folder.
+LOADER_FOLDERS: dict[tuple[str, str], str] = {
+    ("CheckpointLoaderSimple", "ckpt_name"): "checkpoints",
+    ("CheckpointLoader", "ckpt_name"): "checkpoints",
+    ("ImageOnlyCheckpointLoader", "ckpt_name"): "checkpoints",
+    ("ControlNetLoader", "control_net_name"): "controlnet",
+    ("DiffControlNetLoader", "control_net_name"): "controlnet",
+    ("VAELoader", "vae_name"): "vae",
+    ("UNETLoader", "unet_name"): "diffusion_models",
+    ("CLIPLoader", "clip_name"): "text_encoders",
+    ("DualCLIPLoader", "clip_name1"): "text_encoders",
+    ("DualCLIPLoader", "clip_name2"): "text_encoders",
+    ("CLIPVisionLoader", "clip_name"): "clip_vision",
+    ("LoraLoader", "lora_name"): "loras",
+    ("LoraLoaderModelOnly", "lora_name"): "loras",
+    ("UpscaleModelLoader", "model_name"): "upscale_models",
+}
+
+MODEL_EXTENSIONS = (".safetensors", ".ckpt", ".pt", ".pth", ".bin", ".sft", ".gguf", ".onnx")
+
+
+def published(name: str) -> ModelFile | None:
+    """The :data:`MODEL_FILES` entry for a name a workflow asks for (sub-folders and case ignored)."""
+    key = os.path.basename(name.replace("\\", "/")).lower()
+    if key in MODEL_FILES:
+        return MODEL_FILES[key]
+    if "lightcontrolnet" in key:
+        return MODEL_FILES["lightcontrolnet.safetensors"]
+    return None
+
+
+@dataclass(frozen=True)
+class WorkflowProblem:
+    """Something a server lacks for a workflow: a node class, a model file or a combo choice."""
+
+    node_id: str
+    class_type: str
+    input_name: str | None
+    value: str | None
+    kind: str  # "node", "model" or "choice"
+    folder: str | None = None
+
+
+def combo_options(spec) -> list | None:
+    """The options of a combo input spec from ``/object_info`` (None if the input is no combo).
+
+    ComfyUI writes combos as ``[[options...], {...}]`` (classic nodes) or
+    ``["COMBO", {"options": [...]}]`` (v3 nodes)."""
+    if not isinstance(spec, list | tuple) or not spec:
+        return None
+    if isinstance(spec[0], list | tuple):
+        return list(spec[0])
+    if spec[0] == "COMBO" and len(spec) > 1 and isinstance(spec[1], dict):
+        options = spec[1].get("options")
+        return list(options) if isinstance(options, list | tuple) else None
+    return None
+
+
+def check_workflow(graph: dict, object_info: dict, skip: set[tuple[str, str]] = frozenset()) -> list:
+    """Every node class the server lacks and every combo input (model files among them) whose
+    value is not one of the server's options; ``skip`` names ``(class, input)`` pairs to leave
+    out (e.g. the mesh file, uploaded later). Returns a list of :class:`WorkflowProblem`."""
+    problems = []
+    for node_id, node in graph.items():
+        class_type = node.get("class_type", "")
+        info = object_info.get(class_type)
+        if info is None:
+            problems.append(WorkflowProblem(str(node_id), class_type, None, None, "node"))
+            continue
+        specs = {
+            **(info.get("input", {}).get("required") or {}),
+            **(info.get("input", {}).get("optional") or {}),
+        }
+        for name, value in (node.get("inputs") or {}).items():
+            if not isinstance(value, str) or (class_type, name) in skip:
+                continue
+            options = combo_options(specs.get(name))
+            if options is None or value in options:
+                continue
+            entry = published(value)
+            folder = LOADER_FOLDERS.get((class_type, name))
+            if entry is not None:
+                folder = entry.folder
+            is_model = folder is not None or value.lower().endswith(MODEL_EXTENSIONS)
+            kind = "model" if is_model else "choice"
+            problems.append(WorkflowProblem(str(node_id), class_type, name, value, kind, folder))
+    return problems
+
+
+def format_problems(problems: list, server: str) -> str:
+    """The report for :func:`check_workflow`'s problems: what is missing, where it goes, where to get it."""
+    models = [p for p in problems if p.kind == "model"]
+    lines = []
+    if models:
+        names = sorted({p.value for p in models})
+        lines.append(
+            f"ComfyUI at {server} lacks {len(names)} model file{'s' if len(names) != 1 else ''} "
+            "this workflow needs:"
+        )
+        for value in names:
+            users = [p for p in models if p.value == value]
+            where = ", ".join(f"node {p.node_id} {p.class_type}.{p.input_name}" for p in users)
+            entry = published(value)
+            folder = users[0].folder or "the models sub-folder for that loader"
+            lines.append(f"  - {value} ({where}): put it in ComfyUI/models/{folder}/")
+            if entry is None:
+                lines.append("      not a file FlashTex publishes: get it where the workflow's author says")
+                continue
+            lines.append(
+                f"      {entry.title}: Hugging Face {entry.repo} (https://huggingface.co/{entry.repo})"
+            )
+            for i, (file, url) in enumerate(zip(entry.files, entry.urls(), strict=True)):
+                save_as = entry.save_as[i] if i < len(entry.save_as) else file
+                rename = f", saved as {save_as}" if save_as != file else ""
+                lines.append(f"      download {url} into ComfyUI/models/{entry.folder}/{rename}")
+            if entry.note:
+                lines.append(f"      ({entry.note})")
+        lines.append("  ComfyUI lists new model files without a restart; refresh or restart it if not.")
+    for p in problems:
+        if p.kind == "node":
+            lines.append(
+                f"node {p.node_id} is a {p.class_type}, which ComfyUI at {server} does not have: "
+                "install the custom node pack that provides it and restart ComfyUI"
+            )
+        elif p.kind == "choice":
+            lines.append(
+                f"node {p.node_id} {p.class_type}.{p.input_name} = {p.value!r} is not one of the "
+                f"server's options for that input"
+            )
+    return "\n".join(lines)

@@ -1,0 +1,271 @@
+"""``python -m flashtex queue`` and ``texture`` against two real ComfyUI servers on loopback.
+
+The workflow needs no model files and takes about a second a job: LoadMesh -> HashGridTexture
+(seeded) -> BakeUV -> ExportGLB, plus a String primitive titled "Positive prompt" shown by a
+PreviewAny node, so each job's prompt text comes back in /history. (The stage-2 chain through
+SDSOptimize is tested in tests/nodes; the patching of its inputs in tests/flashtex/test_batch_patch.py.)
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+import requests
+import trimesh
+from comfy_server import REPO, ComfyServer, free_port
+from gltf_check import validate
+from graphs import bake_uv, export_glb, hash_grid, load_mesh, node
+
+from flashtex import batch
+from flashtex.cli import main
+
+PROMPTS = ("a wooden chair", "rusty metal")
+
+
+def model_free_workflow() -> dict:
+    return {
+        "1": load_mesh("placeholder.obj"),
+        "4": hash_grid(seed=1),
+        "6": bake_uv(["1", 0], ["4", 0], resolution=512),
+        "7": export_glb(["6", 0], "flashtex/placeholder"),
+        "8": {
+            **node("PrimitiveStringMultiline", value="workflow text"),
+            "_meta": {"title": "Positive prompt"},
+        },
+        "9": node("PreviewAny", source=["8", 0]),
+    }
+
+
+@pytest.fixture(scope="module")
+def servers(request, tmp_path_factory):
+    """The session server and a second one, started side by side; the second stops at the end."""
+    second = ComfyServer(tmp_path_factory.mktemp("comfy2"))
+    errors = []
+
+    def start():
+        try:
+            second.start()
+        except Exception as exc:  # noqa: BLE001 - re-raised in the test's thread
+            errors.append(exc)
+
+    thread = threading.Thread(target=start)
+    thread.start()
+    try:
+        first = request.getfixturevalue("comfy")
+        thread.join()
+        if errors:
+            raise errors[0]
+        yield first, second
+    finally:
+        thread.join()
+        second.stop()
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    """Two good meshes, a junk .obj, a jobs file over them and the workflow."""
+    root = tmp_path_factory.mktemp("batch")
+    (root / "meshes").mkdir()
+    trimesh.creation.icosphere(subdivisions=1).export(root / "meshes" / "ball.obj")
+    trimesh.creation.box().export(root / "meshes" / "box.glb")
+    (root / "meshes" / "junk.obj").write_text("this is no mesh\nfoo bar\n")
+    rows = [
+        ("meshes/ball.obj", PROMPTS[0], "3"),
+        ("meshes/ball.obj", PROMPTS[1], ""),
+        ("meshes/box.glb", PROMPTS[0], ""),
+        ("meshes/box.glb", PROMPTS[1], "4"),
+    ]
+    good = "mesh,prompt,seed\n" + "".join(f"{m},{p},{s}\n" for m, p, s in rows)
+    (root / "good.csv").write_text(good)
+    (root / "jobs.csv").write_text(good + "meshes/junk.obj,broken on purpose,\n")
+    (root / "workflow.json").write_text(json.dumps(model_free_workflow(), indent=1))
+    return root
+
+
+def history(server: ComfyServer) -> dict:
+    return requests.get(server.url + "/history", timeout=30).json()
+
+
+def queue_cli(files, out, *servers: ComfyServer, jobs="jobs.csv") -> subprocess.CompletedProcess:
+    cmd = [
+        sys.executable,
+        "-m",
+        "flashtex",
+        "queue",
+        str(files / jobs),
+        "--workflow",
+        str(files / "workflow.json"),
+    ]
+    for server in servers:
+        cmd += ["--server", server.url]
+    return subprocess.run(
+        [*cmd, "--out", str(out)], cwd=REPO, capture_output=True, text=True, timeout=300, check=False
+    )
+
+
+def test_queue_spreads_jobs_over_two_servers_retries_failures_and_resumes(servers, files, tmp_path):
+    a, b = servers
+    out = tmp_path / "out"
+    before = {s.url: set(history(s)) for s in servers}
+    run = queue_cli(files, out, a, b)
+    assert run.returncode == 1, run.stderr
+    log = run.stderr
+    assert "[5/5]" in log and log.count("] done ") == 4 and log.count("retry ") == 1
+    assert "retry junk.obj" in log and "has no triangle faces" in log
+    assert "4/5 done (0 skipped as done before), 1 failed" in log
+
+    manifest = json.loads((out / "manifest.json").read_text())
+    records = manifest["jobs"]
+    assert len(records) == 5
+    done = {jid: r for jid, r in records.items() if r["status"] == "done"}
+    (failed,) = [r for r in records.values() if r["status"] == "failed"]
+    assert failed["mesh"] == "meshes/junk.obj" and failed["attempts"] == 2
+    assert "node 1 (FlashTexLoadMesh)" in failed["error"] and "has no triangle faces" in failed["error"]
+    assert all(r["attempts"] == 1 and r["error"] is None and r["seconds"] > 0 for r in done.values())
+    assert sorted((r["mesh"], r["prompt"], r["seed"]) for r in done.values()) == [
+        ("meshes/ball.obj", PROMPTS[0], 3),
+        ("meshes/ball.obj", PROMPTS[1], None),
+        ("meshes/box.glb", PROMPTS[0], None),
+        ("meshes/box.glb", PROMPTS[1], 4),
+    ]
+    glbs = [out / r["output"] for r in done.values()]
+    assert sorted(p.name.split("_")[0] for p in glbs) == ["ball", "ball", "box", "box"]
+    for path in glbs:
+        assert path.read_bytes()[:4] == b"glTF"
+    for report in validate(*glbs):
+        assert report["numErrors"] == 0, report["messages"]
+
+    # Each done job ran on the server the manifest names, with the job's values patched in.
+    new = {s.url: {k: v for k, v in history(s).items() if k not in before[s.url]} for s in servers}
+    assert all(new[s.url] for s in servers), "both servers get work"
+    assert sum(len(v) for v in new.values()) == 6  # 4 jobs + the broken one twice
+    for jid, record in done.items():
+        entry = new[record["server"]][record["prompt_id"]]
+        graph = entry["prompt"][2]
+        assert graph["8"]["inputs"]["value"] == record["prompt"]
+        assert entry["outputs"]["9"]["text"] == [record["prompt"]]
+        assert graph["7"]["inputs"]["filename_prefix"] == f"flashtex/batch/{jid}"
+        assert graph["1"]["inputs"]["mesh_file"].startswith(
+            "3d/" + record["mesh"].split("/")[1].split(".")[0]
+        )
+        assert graph["4"]["inputs"]["seed"] == (1 if record["seed"] is None else record["seed"])
+
+    # The same good jobs again: all skipped, nothing queued.
+    t = time.monotonic()
+    again = queue_cli(files, out, a, b, jobs="good.csv")
+    assert again.returncode == 0, again.stderr
+    assert time.monotonic() - t < 15
+    assert (
+        again.stderr.count("skip ") == 4 and "4/4 done (4 skipped as done before), 0 failed" in again.stderr
+    )
+    assert all(set(history(s)) == before[s.url] | set(new[s.url]) for s in servers)
+
+    # The full jobs file in-process, no retries: only the failed job runs again.
+    lines = []
+    summary = batch.run_batch(
+        files / "jobs.csv", files / "workflow.json", [a.url, b.url], out, retries=0, log=lines.append
+    )
+    assert (summary.skipped, summary.done, summary.failed) == (4, 0, 1)
+    rerun = [
+        e for s in servers for k, e in history(s).items() if k not in before[s.url] and k not in new[s.url]
+    ]
+    assert len(rerun) == 1 and "junk" in rerun[0]["prompt"][2]["1"]["inputs"]["mesh_file"]
+    assert json.loads((out / "manifest.json").read_text())["jobs"][next(iter(done))]["status"] == "done"
+
+
+def missing_model_workflow() -> dict:
+    g = model_free_workflow()
+    g["10"] = node("CheckpointLoaderSimple", ckpt_name="v1-5-pruned-emaonly.safetensors")
+    g["11"] = node("ControlNetLoader", control_net_name="lightcontrolnet.safetensors")
+    return g
+
+
+def test_texture_reports_missing_model_files_before_queueing(servers, files, tmp_path, capsys):
+    a, _ = servers
+    wf = tmp_path / "needs_models.json"
+    wf.write_text(json.dumps(missing_model_workflow()))
+    before = set(history(a))
+    out = tmp_path / "never.glb"
+    rc = main(
+        [
+            "texture",
+            str(files / "meshes/ball.obj"),
+            "a chair",
+            "-o",
+            str(out),
+            "--server",
+            a.url,
+            "--workflow",
+            str(wf),
+        ]
+    )
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert "v1-5-pruned-emaonly.safetensors" in err and "models/checkpoints" in err
+    assert "stable-diffusion-v1-5/stable-diffusion-v1-5" in err
+    assert (
+        "lightcontrolnet.safetensors" in err
+        and "models/controlnet" in err
+        and "kangled/lightcontrolnet" in err
+    )
+    assert set(history(a)) == before and not out.exists()
+
+
+def test_texture_writes_one_glb_through_the_server(servers, files, tmp_path, capsys):
+    _, b = servers
+    out = tmp_path / "sub" / "ball.glb"
+    rc = main(
+        [
+            "texture",
+            str(files / "meshes/ball.obj"),
+            "mossy stone",
+            "-o",
+            str(out),
+            "--server",
+            b.url,
+            "--workflow",
+            str(files / "workflow.json"),
+            "--seed",
+            "9",
+        ]
+    )
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    assert out.read_bytes()[:4] == b"glTF"
+    assert validate(out)[0]["numErrors"] == 0
+    entry = next(e for e in history(b).values() if e["outputs"].get("9", {}).get("text") == ["mossy stone"])
+    assert entry["prompt"][2]["4"]["inputs"]["seed"] == 9 and "done ->" in err
+
+
+def test_texture_explains_a_missing_server_workflow_or_prompt_target(files, tmp_path, capsys, monkeypatch):
+    mesh, out = str(files / "meshes/ball.obj"), str(tmp_path / "x.glb")
+    rc = main(
+        [
+            "texture",
+            mesh,
+            "a chair",
+            "-o",
+            out,
+            "--server",
+            f"http://127.0.0.1:{free_port()}",
+            "--workflow",
+            str(files / "workflow.json"),
+        ]
+    )
+    err = capsys.readouterr().err
+    assert rc == 2 and "python main.py --listen 127.0.0.1" in err and "--server" in err, err
+
+    monkeypatch.setattr(batch, "DEFAULT_WORKFLOW", tmp_path / "missing_api.json")
+    assert main(["texture", mesh, "a chair", "-o", out]) == 2
+    assert "missing_api.json is missing; pass --workflow" in capsys.readouterr().err
+
+    untitled = model_free_workflow()
+    del untitled["8"]["_meta"]
+    (tmp_path / "untitled.json").write_text(json.dumps(untitled))
+    assert main(["texture", mesh, "a chair", "-o", out, "--workflow", str(tmp_path / "untitled.json")]) == 2
+    assert 'title "Positive prompt"' in capsys.readouterr().err
