@@ -12,7 +12,7 @@ V_PREDICTION (SD1.x, SD2.x-v, SDXL). Flow models (SD3, Flux) are refused.
 
 from __future__ import annotations
 
-import contextlib
+import copy
 from dataclasses import dataclass, field
 
 import comfy.latent_formats
@@ -102,6 +102,7 @@ class ComfyGuidance:
         self.latent_format = model.get_model_object("latent_format")
         self._check()
         self.controls: list = []
+        self._encoder = None
         memo: dict[int, object] = {}
         positives = positive if isinstance(positive, dict) else {None: positive}
         self.positive = {k: self._attach(v, control, memo) for k, v in positives.items()}
@@ -154,25 +155,15 @@ class ComfyGuidance:
             out.append([emb, d])
         return out
 
-    @contextlib.contextmanager
-    def _frozen_vae(self):
-        # The optimiser wants gradients for the texture only: the VAE's weights stay out of the graph.
-        params = [p for p in self.vae.first_stage_model.parameters() if p.requires_grad]
-        for p in params:
-            p.requires_grad_(False)
-        try:
-            yield
-        finally:
-            for p in params:
-                p.requires_grad_(True)
-
     def encode(self, images: torch.Tensor) -> torch.Tensor:
         vae = self.vae
         comfy.model_management.load_models_gpu([vae.patcher])
+        if self._encoder is None:
+            # ComfyUI loads weights inside inference mode, and autograd cannot save inference tensors
+            # for the backward pass: train through a private copy, its weights frozen.
+            self._encoder = copy.deepcopy(vae.first_stage_model).requires_grad_(False)
         x = vae.process_input(images.movedim(-1, 1)).to(vae.device, vae.vae_dtype)
-        with self._frozen_vae():
-            z = vae.first_stage_model.encode(x)
-        return self.latent_format.process_in(z.float())
+        return self.latent_format.process_in(self._encoder.encode(x).float())
 
     def alpha_bar(self, t: float) -> float:
         sigma = float(self.sampling.percent_to_sigma(1.0 - t))

@@ -4,6 +4,7 @@ diffusion model connected) score distillation at random views."""
 from __future__ import annotations
 
 import copy
+import logging
 
 import comfy.model_management
 import comfy.utils
@@ -230,6 +231,8 @@ class SDSOptimize(io.ComfyNode):
                         **sds_knobs,
                     )
                 )
+            plan = f"SDS after {warmup} warm-up steps" if model is not None else "reference views only"
+            logging.info(f"{NAME}: {iterations} iterations at {resolution}^2, {plan}")
             bar = comfy.utils.ProgressBar(iterations)
 
             def on_step(step: int, total: int, losses: dict) -> None:

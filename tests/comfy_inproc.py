@@ -12,20 +12,13 @@ from pathlib import Path
 from types import ModuleType
 
 REPO = Path(__file__).resolve().parents[1]
-COMFY_DIR = REPO / ".venv" / "comfyui"
 
 
 def add_comfy_to_path() -> None:
     """Make ``import comfy`` work (ComfyUI from .venv/comfyui, made by scripts/setup.sh)."""
-    if not (COMFY_DIR / "comfy").is_dir():
-        raise RuntimeError(f"no ComfyUI at {COMFY_DIR}; run scripts/setup.sh first")
-    if str(COMFY_DIR) not in sys.path:
-        sys.path.append(str(COMFY_DIR))
-    import comfy.cli_args
-    import torch
+    from sd_test_models import comfy_importable
 
-    if not torch.cuda.is_available():  # as the server's --cpu: model management must not probe CUDA
-        comfy.cli_args.args.cpu = True
+    comfy_importable()
 
 
 def guidance_module() -> ModuleType:

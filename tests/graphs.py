@@ -37,3 +37,34 @@ def bake_uv(mesh: list, texture: list, **overrides) -> dict:
 
 def export_glb(baked: list, prefix: str) -> dict:
     return node("FlashTexExportGLB", baked=baked, filename_prefix=prefix)
+
+
+def sds_optimize(mesh: list, texture: list, reference_views: list, **overrides) -> dict:
+    small = {
+        "iterations": 4,
+        "resolution": 64,
+        "lr": 0.01,
+        "lambda_recon": 1000.0,
+        "lambda_reg": 10.0,
+        "jitter_deg": 1.0,
+        "seed": 0,
+    }
+    return node(
+        "FlashTexSDSOptimize",
+        mesh=mesh,
+        texture=texture,
+        reference_views=reference_views,
+        **{**small, **overrides},
+    )
+
+
+def light_controlnet(positive: list, negative: list, control_net: list, image: list, **overrides) -> dict:
+    defaults = {"mode": "light", "strength": 1.0, "start_percent": 0.0, "end_percent": 1.0}
+    return node(
+        "FlashTexLightControlNetApply",
+        positive=positive,
+        negative=negative,
+        control_net=control_net,
+        image=image,
+        **{**defaults, **overrides},
+    )

@@ -1,0 +1,130 @@
+"""The ComfyUI guidance adapter (nodes/_guidance.py) on tiny random-weight models, in-process.
+
+The tiny UNet and a ControlNet of the same shape come from tests/sd_test_models.py; there is
+no small CLIP, so CONDITIONING is made directly as ``[[tensor (1, 77, 768), {}]]``.
+"""
+
+from __future__ import annotations
+
+import pytest
+import torch
+import trimesh
+from comfy_inproc import guidance_module
+
+from flashtex.cameras import canonical_cameras
+from flashtex.envlight import EnvironmentLight, studio_environment
+from flashtex.hashgrid import HashGridConfig, HashGridField
+from flashtex.mesh import Mesh
+from flashtex.optimize import OptimizeConfig, StepContext
+from flashtex.render import RenderMesh, render_light_condition
+from flashtex.sds import SDSConfig, SDSTerm
+
+
+@pytest.fixture(scope="module")
+def g():
+    return guidance_module()
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    import sd_test_models
+
+    return {
+        "model": sd_test_models.tiny_unet_patcher(),
+        "control_net": sd_test_models.tiny_controlnet(),
+        "vae": sd_test_models.taesd_vae(),
+    }
+
+
+@pytest.fixture(scope="module")
+def ball() -> RenderMesh:
+    m = trimesh.creation.icosphere(subdivisions=2)
+    return RenderMesh.from_mesh(Mesh(m.vertices.astype("float32") * 0.8, m.faces.astype("int64")))
+
+
+def conds(seed: int = 0):
+    gen = torch.Generator().manual_seed(seed)
+    return [[torch.randn(1, 77, 768, generator=gen), {}]], [[torch.randn(1, 77, 768, generator=gen), {}]]
+
+
+def guidance(g, tiny, ball, **kw):
+    light = EnvironmentLight(studio_environment(32))
+    sheet = render_light_condition(ball, canonical_cameras(), light, 64, 64)
+    positive, negative = conds()
+    control = g.SDSControl(tiny["control_net"], "light")
+    positive, negative = g.apply_controlnet(positive, negative, control, sheet, 1.0, (0.0, 1.0))
+    return g.ComfyGuidance(tiny["model"], positive, negative, tiny["vae"], 50.0, control, **kw), light
+
+
+def test_stage1_control_is_replaced_by_the_sds_one(g, tiny, ball):
+    guide, _ = guidance(g, tiny, ball)
+    stage1 = guide.positive[None][0][1]
+    assert len(guide.controls) == 1
+    sds_control = guide.controls[0]
+    assert stage1["control"] is sds_control and guide.negative[0][1]["control"] is sds_control
+    assert sds_control.previous_controlnet is None  # the stage-1 control (sheet hint) is gone
+
+
+def test_noise_prediction_depends_on_the_control_image(g, tiny, ball):
+    guide, _ = guidance(g, tiny, ball)
+    gen = torch.Generator().manual_seed(1)
+    latents, noise = torch.randn(2, 4, 8, 8, generator=gen), torch.randn(2, 4, 8, 8, generator=gen)
+    hint_a = torch.rand(2, 64, 64, 3, generator=gen)
+    eps_a = guide.predict_noise(latents, 0.1, noise, hint_a, 1.0, None)
+    eps_a2 = guide.predict_noise(latents, 0.1, noise, hint_a, 1.0, None)
+    eps_b = guide.predict_noise(latents, 0.1, noise, 1.0 - hint_a, 1.0, None)
+    eps_off = guide.predict_noise(latents, 0.1, noise, hint_a, 0.0, None)
+    assert eps_a.shape == (2, 4, 8, 8) and torch.isfinite(eps_a).all()
+    torch.testing.assert_close(eps_a, eps_a2)  # the hint cache is reset, nothing else changes
+    assert (eps_a - eps_b).abs().max() > 1e-4
+    assert (eps_a - eps_off).abs().max() > 1e-4
+    assert 0.0 < guide.alpha_bar(0.1) < 1.0 and guide.alpha_bar(0.02) > guide.alpha_bar(0.1)
+
+
+def test_sds_gradient_reaches_the_field_and_follows_the_control_image(g, tiny, ball):
+    grads = []
+    for mode in ("light", "depth"):
+        guide, light = guidance(g, tiny, ball)
+        torch.manual_seed(0)
+        field = HashGridField(HashGridConfig(levels=4, log2_table_size=10, hidden=16))
+        term = SDSTerm(guide, light, SDSConfig(condition_mode=mode, batch_size=2, canonical_every=0))
+        ctx = StepContext(60, field, ball, OptimizeConfig(resolution=64), torch.Generator().manual_seed(0))
+        term(ctx).backward()
+        grad = torch.cat([p.grad.flatten() for p in field.parameters() if p.grad is not None])
+        assert torch.isfinite(grad).all() and grad.abs().sum() > 0
+        grads.append(grad)
+    # Same views, light, noise and t; only the conditioning image (light vs depth) differs.
+    assert (grads[0] - grads[1]).abs().max() > 1e-3 * grads[0].abs().max()
+    # The VAE's weights were kept out of the graph.
+    assert all(p.grad is None for p in tiny["vae"].first_stage_model.parameters())
+
+
+def test_view_prompts_pick_their_conditioning(g, tiny, ball):
+    positive, negative = conds(0)
+    other, _ = conds(5)
+    guide = g.ComfyGuidance(
+        tiny["model"], {"front": positive, "side": other, "back": other}, negative, tiny["vae"], 50.0
+    )
+    gen = torch.Generator().manual_seed(2)
+    latents, noise = torch.randn(2, 4, 8, 8, generator=gen), torch.randn(2, 4, 8, 8, generator=gen)
+    both_front = guide.predict_noise(latents, 0.1, noise, None, 1.0, ["front", "front"])
+    mixed = guide.predict_noise(latents, 0.1, noise, None, 1.0, ["front", "back"])
+    # Batches of 2 and 1 round differently; CFG 50 amplifies that to ~1e-4.
+    same = (both_front[0] - mixed[0]).abs().max()
+    assert same < 1e-3 and (both_front[1] - mixed[1]).abs().max() > 100 * same
+
+
+def test_unsupported_models_and_vaes_are_named(g, tiny):
+    import comfy.model_sampling
+
+    positive, negative = conds()
+    with pytest.raises(ValueError, match="cannot encode"):
+        g.ComfyGuidance(tiny["model"], positive, negative, None, 50.0)
+    flow = tiny["model"].clone()
+
+    class Flow(comfy.model_sampling.ModelSamplingDiscreteFlow, comfy.model_sampling.CONST):
+        pass
+
+    flow.add_object_patch("model_sampling", Flow())
+    with pytest.raises(ValueError, match="CONST sampling|Flow sampling"):
+        g.ComfyGuidance(flow, positive, negative, tiny["vae"], 50.0)

@@ -1,0 +1,141 @@
+"""Stage 2 with diffusion guidance through the real server, on tiny random-weight models that the
+tests build and save into the server's model folders (no downloads): an SD1.5-layout UNet
+(UNETLoader), a full-size SD1.5 ControlNet in the diffusers layout LightControlNet is published
+in (ControlNetLoader), TAESD (VAELoader) and a random CLIP-L text encoder (CLIPLoader).
+
+LoadMesh -> RenderLightCondition -> LightControlNetApply -> KSampler -> VAEDecode -> GridSplit
+-> HashGridTexture -> SDSOptimize -> BakeUV -> ExportGLB.
+"""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+import requests
+import sd_test_models
+import trimesh
+from gltf_check import assert_valid
+from graphs import bake_uv, export_glb, hash_grid, light_controlnet, load_mesh, node, sds_optimize
+
+UNET = "flashtex_test_unet.safetensors"
+CONTROLNET = "flashtex_test_lightcontrolnet.safetensors"
+TAESD = "flashtex_test_taesd.safetensors"
+CLIP = "flashtex_test_clip_l.safetensors"
+
+
+@pytest.fixture(scope="module")
+def models(comfy):
+    root = comfy.base / "models"
+    for sub in ("diffusion_models", "controlnet", "vae", "text_encoders"):
+        (root / sub).mkdir(parents=True, exist_ok=True)
+    sd_test_models.save_tiny_unet(root / "diffusion_models" / UNET)
+    sd_test_models.save_diffusers_controlnet(root / "controlnet" / CONTROLNET)
+    sd_test_models.save_taesd(root / "vae" / TAESD)
+    sd_test_models.save_random_clip_l(root / "text_encoders" / CLIP)
+    yield root
+
+
+@pytest.fixture(scope="module")
+def ball(comfy, tmp_path_factory):
+    path = tmp_path_factory.mktemp("sds") / "ball.obj"
+    trimesh.creation.icosphere(subdivisions=3).export(path)
+    return comfy.upload(path)
+
+
+def graph(mesh_file: str, prefix: str, iterations: int = 4, **sds) -> dict:
+    return {
+        "1": load_mesh(mesh_file),
+        "2": node(
+            "FlashTexRenderLightCondition",
+            mesh=["1", 0],
+            mode="light",
+            tile_size=64,
+            grid_rows=2,
+            supersample=1,
+        ),
+        "3": node("UNETLoader", unet_name=UNET, weight_dtype="default"),
+        "4": node("ControlNetLoader", control_net_name=CONTROLNET),
+        "5": node("VAELoader", vae_name=TAESD),
+        "6": node("CLIPLoader", clip_name=CLIP, type="stable_diffusion"),
+        "7": node("CLIPTextEncode", clip=["6", 0], text="a glazed ceramic ball"),
+        "8": node("CLIPTextEncode", clip=["6", 0], text="blurry, low quality"),
+        "9": light_controlnet(["7", 0], ["8", 0], ["4", 0], ["2", 0]),
+        "10": node("EmptyLatentImage", width=128, height=128, batch_size=1),
+        "11": node(
+            "KSampler",
+            model=["3", 0],
+            seed=1,
+            steps=2,
+            cfg=7.5,
+            sampler_name="euler",
+            scheduler="normal",
+            positive=["9", 0],
+            negative=["9", 1],
+            latent_image=["10", 0],
+            denoise=1.0,
+        ),
+        "12": node("VAEDecode", samples=["11", 0], vae=["5", 0]),
+        "13": node("FlashTexGridSplit", image=["12", 0], rows=2, cols=2),
+        "14": hash_grid(seed=1),
+        "15": sds_optimize(
+            ["1", 0],
+            ["14", 0],
+            ["13", 0],
+            iterations=iterations,
+            views=["2", 1],
+            light=["2", 2],
+            model=["3", 0],
+            positive=["9", 0],
+            negative=["9", 1],
+            vae=["5", 0],
+            sds_control=["9", 2],
+            clip=["6", 0],
+            prompt="a glazed ceramic ball",
+            warmup=1,
+            batch_size=2,
+            **sds,
+        ),
+        "16": bake_uv(["15", 1], ["15", 0]),
+        "17": export_glb(["16", 0], prefix),
+    }
+
+
+def test_whole_graph_with_tiny_models_writes_a_valid_glb(comfy, models, ball):
+    result = comfy.run(graph(ball, "flashtex/sds"))
+    assert result.ok, result.error_text() + comfy.log_tail(80)
+    saved = result.outputs["17"]["3d"][0]
+    assert_valid(comfy.output_dir / saved["subfolder"] / saved["filename"])
+
+
+def test_model_without_vae_is_a_node_error(comfy, models, ball):
+    g = graph(ball, "flashtex/novae")
+    del g["15"]["inputs"]["vae"]
+    result = comfy.run(g)
+    assert (
+        "FlashTex SDSOptimize: with a model connected, connect positive, negative and vae"
+        in (result.error["exception_message"])
+    )
+
+
+def test_interrupt_during_sds_ends_the_prompt_and_the_next_one_runs(comfy, models, ball):
+    status, body = comfy.queue(graph(ball, "flashtex/sdslong", iterations=5000))
+    assert status == 200, body
+    prompt_id = body["prompt_id"]
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline:  # until SDSOptimize has started (it logs its plan)
+        if "FlashTex SDSOptimize: 5000 iterations" in comfy.log_tail(40):
+            break
+        time.sleep(0.2)
+    else:
+        pytest.fail("SDSOptimize never started:\n" + comfy.log_tail(80))
+    assert requests.get(f"{comfy.url}/queue", timeout=10).json()["queue_running"][0][1] == prompt_id
+    time.sleep(5.0)  # past the warm-up step, into SDS steps
+    t = time.monotonic()
+    comfy.interrupt()
+    result = comfy.wait(prompt_id, timeout_s=120)
+    assert time.monotonic() - t < 60
+    assert not result.ok
+    assert comfy.alive()
+    after = comfy.run(graph(ball, "flashtex/sdsafter", iterations=2))
+    assert after.ok, after.error_text()
