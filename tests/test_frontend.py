@@ -1,0 +1,137 @@
+"""The UI workflows in the real ComfyUI frontend, in headless Chromium (tests/frontend_check.js):
+they load with no missing-node dialog, no warning toast and no console error the bare page does
+not log, the frontend's own API export of each equals its *_api.json twin, and the widget layout
+tests/workflow_check.py assumes is the one the frontend builds.
+
+Needs /usr/bin/chromium and playwright-core (scripts/setup.sh installs both). Without them the
+tests skip, unless FLASHTEX_REQUIRE_BROWSER is set (CI), where they fail.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+from workflow_check import FRONTEND_ONLY_TYPES, widget_slots
+
+REPO = Path(__file__).resolve().parents[1]
+SCRIPT = REPO / "tests" / "frontend_check.js"
+CHROMIUM = Path(os.environ.get("FLASHTEX_CHROMIUM", "/usr/bin/chromium"))
+PLAYWRIGHT = REPO / ".venv" / "node" / "node_modules" / "playwright-core" / "package.json"
+UI_FILES = sorted(p for p in (REPO / "workflows").glob("*.json") if not p.stem.endswith("_api"))
+BROKEN_TYPE = "NoSuchNodeXYZ"
+
+
+def _browser_missing() -> str | None:
+    missing = [
+        str(what)
+        for what, present in (
+            (CHROMIUM, CHROMIUM.is_file()),
+            (PLAYWRIGHT.parent, PLAYWRIGHT.is_file()),
+            ("node", shutil.which("node") is not None),
+        )
+        if not present
+    ]
+    return ", ".join(missing) or None
+
+
+@pytest.fixture(scope="module")
+def frontend(comfy) -> dict:
+    """One browser session over all UI workflows (and the negative control)."""
+    missing = _browser_missing()
+    if missing:
+        if os.environ.get("FLASHTEX_REQUIRE_BROWSER"):
+            pytest.fail(f"FLASHTEX_REQUIRE_BROWSER is set but {missing} is missing; run scripts/setup.sh")
+        pytest.skip(f"no headless browser: {missing} missing (scripts/setup.sh installs them)")
+    assert UI_FILES, "no UI workflows in workflows/"
+    types = {n["type"] for p in UI_FILES for n in json.loads(p.read_text())["nodes"]}
+    types |= {t for t in comfy.object_info() if t.startswith("FlashTex")}
+    cmd = ["node", str(SCRIPT), "--url", comfy.url, "--widgets", ",".join(sorted(types))]
+    proc = subprocess.run(
+        [*cmd, *map(str, UI_FILES)], capture_output=True, text=True, timeout=120, cwd=REPO, check=False
+    )
+    lines = proc.stdout.strip().splitlines()
+    assert lines, f"frontend_check.js printed nothing (rc {proc.returncode}):\n{proc.stderr[-3000:]}"
+    result = json.loads(lines[-1])
+    assert "fatal" not in result, f"frontend_check.js failed: {result['fatal']}\n{proc.stderr[-3000:]}"
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return result
+
+
+def _by_file(frontend: dict) -> dict[str, dict]:
+    return {Path(w["file"]).name: w for w in frontend["workflows"]}
+
+
+def test_bare_page_loads(frontend):
+    base = frontend["baseline"]
+    assert base["dialogs_closed"], f"could not close the first-visit dialogs: {base['dialogs_on_load']}"
+    assert base["default_graph_error"] is None, base["default_graph_error"]
+    assert not [e for e in base["errors"] if e["kind"] == "pageerror"], base["errors"]
+
+
+def test_missing_node_dialog_is_detected(frontend):
+    """Negative control: a workflow with an unknown node type must be caught."""
+    neg = frontend["negative_control"]
+    assert neg["missing_nodes_dialog"], "loading a NoSuchNodeXYZ node showed no missing-node dialog"
+    assert BROKEN_TYPE in neg["missing_nodes_dialog"]["items"], neg["missing_nodes_dialog"]
+    assert BROKEN_TYPE in neg["unregistered"], neg["unregistered"]
+    assert neg["dialog_closed"]
+
+
+def test_warning_toasts_are_detected(frontend):
+    """Negative control: a workflow without "version" fails the frontend's schema check."""
+    toasts = frontend["toast_control"]["toasts"]
+    assert any(t["severity"] == "warn" and "version" in t["text"] for t in toasts), toasts
+
+
+@pytest.mark.parametrize("path", UI_FILES, ids=lambda p: p.name)
+def test_ui_workflow_loads_cleanly(frontend, path):
+    r = _by_file(frontend)[path.name]
+    assert r["load_error"] is None, r["load_error"]
+    assert r["missing_nodes_dialog"] is None, r["missing_nodes_dialog"]
+    assert not r["unregistered"], f"nodes the frontend could not make: {r['unregistered']}"
+    assert not r["other_dialogs"], r["other_dialogs"]
+    bad_toasts = [t for t in r["toasts"] if t["severity"] in ("warn", "error", "unknown")]
+    assert not bad_toasts, bad_toasts
+    assert not r["new_errors"], "console errors beyond the bare page's:\n" + "\n".join(
+        e["text"][:500] for e in r["new_errors"]
+    )
+    data = json.loads(path.read_text())
+    assert r["node_count"] == len(data["nodes"])
+    assert r["link_count"] == len(data["links"])
+
+
+@pytest.mark.parametrize("path", UI_FILES, ids=lambda p: p.name)
+def test_frontend_export_equals_api_workflow(frontend, path):
+    """graphToPrompt (the frontend's "Export (API)") of the UI workflow is its *_api.json."""
+    r = _by_file(frontend)[path.name]
+    assert r["prompt_error"] is None, r["prompt_error"]
+    api = json.loads(path.with_name(f"{path.stem}_api.json").read_text())
+    want = {k: {"class_type": v["class_type"], "inputs": v["inputs"]} for k, v in api.items()}
+    got = {k: {"class_type": v["class_type"], "inputs": v["inputs"]} for k, v in r["prompt"].items()}
+    assert got == want
+
+
+def test_widget_layouts_match_the_frontend(frontend, comfy):
+    """workflow_check's model of widgets_values (order, control_after_generate, upload buttons,
+    extension widgets) against the widgets the frontend makes, for every node type the workflows
+    use and every pack node."""
+    info = comfy.object_info()
+    wrong = {}
+    for node_type, widgets in frontend["widgets"].items():
+        if node_type in FRONTEND_ONLY_TYPES:
+            continue
+        assert isinstance(widgets, list), f"{node_type}: {widgets}"
+        got = [w["name"] for w in widgets if w["serialize"]]
+        slots = widget_slots(info[node_type])
+        named = [(s.input.name if s.kind == "value" else None) for s in slots]
+        if len(got) != len(slots) or any(n is not None and n != g for n, g in zip(named, got, strict=True)):
+            wrong[node_type] = {
+                "frontend": got,
+                "workflow_check": [s.input.name + ":" + s.kind for s in slots],
+            }
+    assert not wrong, json.dumps(wrong, indent=1)
