@@ -41,7 +41,7 @@ from .model_files import check_workflow, format_problems
 
 # Same as flashtex.mesh.MESH_EXTENSIONS (a test checks), repeated so the client needs no torch.
 MESH_EXTENSIONS = (".glb", ".gltf", ".obj", ".ply", ".stl")
-DEFAULT_WORKFLOW = Path(__file__).resolve().parents[1] / "workflows" / "flashtex_relightable_api.json"
+DEFAULT_WORKFLOW = Path(__file__).resolve().parents[1] / "workflows" / "api" / "flashtex_relightable.json"
 JOB_COLUMNS = ("mesh", "prompt", "seed", "negative")
 UPLOAD_SUBFOLDER = "3d"
 MAX_SEED = 2**63 - 1
@@ -809,7 +809,7 @@ def run_texture(
 ) -> Path:
     """Texture one mesh through a running ComfyUI and write its GLB to ``output``.
 
-    The workflow (default: the bundled ``workflows/flashtex_relightable_api.json``) is checked
+    The workflow (default: the bundled ``workflows/api/flashtex_relightable.json``) is checked
     against the server's ``/object_info`` first: every missing model file is reported at once
     with its models/ folder and where it is published.
 

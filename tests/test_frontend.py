@@ -1,6 +1,6 @@
 """The UI workflows in the real ComfyUI frontend, in headless Chromium (tests/frontend_check.js):
 they load with no missing-node dialog, no warning toast and no console error the bare page does
-not log, the frontend's own API export of each equals its *_api.json twin, and the widget layout
+not log, the frontend's own API export of each equals its twin in workflows/api/, and the widget layout
 tests/workflow_check.py assumes is the one the frontend builds.
 
 Needs /usr/bin/chromium and playwright-core (scripts/setup.sh installs both). Without them the
@@ -22,7 +22,7 @@ REPO = Path(__file__).resolve().parents[1]
 SCRIPT = REPO / "tests" / "frontend_check.js"
 CHROMIUM = Path(os.environ.get("FLASHTEX_CHROMIUM", "/usr/bin/chromium"))
 PLAYWRIGHT = REPO / ".venv" / "node" / "node_modules" / "playwright-core" / "package.json"
-UI_FILES = sorted(p for p in (REPO / "workflows").glob("*.json") if not p.stem.endswith("_api"))
+UI_FILES = sorted((REPO / "workflows").glob("*.json"))
 BROKEN_TYPE = "NoSuchNodeXYZ"
 
 
@@ -48,6 +48,7 @@ def frontend(comfy) -> dict:
             pytest.fail(f"FLASHTEX_REQUIRE_BROWSER is set but {missing} is missing; run scripts/setup.sh")
         pytest.skip(f"no headless browser: {missing} missing (scripts/setup.sh installs them)")
     assert UI_FILES, "no UI workflows in workflows/"
+    _provide_images(comfy)
     types = {n["type"] for p in UI_FILES for n in json.loads(p.read_text())["nodes"]}
     types |= {t for t in comfy.object_info() if t.startswith("FlashTex")}
     cmd = ["node", str(SCRIPT), "--url", comfy.url, "--widgets", ",".join(sorted(types))]
@@ -60,6 +61,19 @@ def frontend(comfy) -> dict:
     assert "fatal" not in result, f"frontend_check.js failed: {result['fatal']}\n{proc.stderr[-3000:]}"
     assert proc.returncode == 0, proc.stderr[-3000:]
     return result
+
+
+def _provide_images(comfy) -> None:
+    """The images the workflows' LoadImage nodes name, as the artist would have them in input/
+    (the node's preview asks the server for its file)."""
+    from PIL import Image
+
+    for path in UI_FILES:
+        for n in json.loads(path.read_text())["nodes"]:
+            if n["type"] == "LoadImage":
+                target = comfy.input_dir / n["widgets_values"][0]
+                target.parent.mkdir(parents=True, exist_ok=True)
+                Image.new("RGB", (64, 64), (128, 100, 80)).save(target)
 
 
 def _by_file(frontend: dict) -> dict[str, dict]:
@@ -107,10 +121,10 @@ def test_ui_workflow_loads_cleanly(frontend, path):
 
 @pytest.mark.parametrize("path", UI_FILES, ids=lambda p: p.name)
 def test_frontend_export_equals_api_workflow(frontend, path):
-    """graphToPrompt (the frontend's "Export (API)") of the UI workflow is its *_api.json."""
+    """graphToPrompt (the frontend's "Export (API)") of the UI workflow is its twin in workflows/api/."""
     r = _by_file(frontend)[path.name]
     assert r["prompt_error"] is None, r["prompt_error"]
-    api = json.loads(path.with_name(f"{path.stem}_api.json").read_text())
+    api = json.loads((path.parent / "api" / path.name).read_text())
     want = {k: {"class_type": v["class_type"], "inputs": v["inputs"]} for k, v in api.items()}
     got = {k: {"class_type": v["class_type"], "inputs": v["inputs"]} for k, v in r["prompt"].items()}
     assert got == want

@@ -55,6 +55,8 @@ UPLOAD_FLAGS = ("image_upload", "video_upload", "animated_image_upload", "audio_
 BUTTON_UPLOAD_FLAGS = ("image_upload", "video_upload", "animated_image_upload")
 ANY = "*"
 FILE_INPUT_NAME = re.compile(r"(^|_)(name|file)\d*$")
+# VAELoader lists TAESD as "taesd" (and kin) once their two files are in models/vae_approx.
+VAE_APPROX_NAMES = {"vae_name": ("taesd", "taesdxl", "taesd3", "taef1")}
 FILE_VALUE = re.compile(r"[^/\\]\.[A-Za-z0-9]{1,12}$")
 # Core nodes whose frontend extensions add widgets of their own (frontend 1.32.9, checked in a
 # browser by tests/test_frontend.py): every widgets_values entry in order, as (slot, input name);
@@ -117,7 +119,9 @@ class InputDef:
     def is_artist_file(self, value: Any) -> bool:
         """Whether ``value`` (not in the options) is a file the artist must provide: a file picker
         and a value with a file extension ("model.safetensors", "3d/mesh.glb"; not "eulerx")."""
-        return self.is_file_picker and isinstance(value, str) and FILE_VALUE.search(value) is not None
+        if not (self.is_file_picker and isinstance(value, str)):
+            return False
+        return FILE_VALUE.search(value) is not None or value in VAE_APPROX_NAMES.get(self.name, ())
 
     @property
     def control_values(self) -> int:

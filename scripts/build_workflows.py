@@ -1,0 +1,391 @@
+# ruff: noqa: E501  (the notes are Markdown shown in the graph: one paragraph a line)
+"""Write the example workflows: each graph is described once below, and its UI file
+(``workflows/<name>.json``, what artists open) and API file (``workflows/api/<name>.json``, what
+``POST /prompt`` and ``python -m flashtex queue`` take) are generated from it with the node
+definitions of a real ComfyUI server (``/object_info``), so widget order and defaults match the
+code. Inputs a graph does not set get the node's default.
+
+    .venv/bin/python scripts/build_workflows.py [--server http://127.0.0.1:8188]
+
+Without ``--server`` it starts a private ComfyUI from .venv (tests/comfy_server.py) and stops it.
+tests/test_workflows.py and tests/test_frontend.py check the files this writes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import urllib.request
+from collections import defaultdict
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(REPO / "tests")]
+
+from workflow_check import extra_sockets, node_inputs, output_types, widget_slots  # noqa: E402
+
+POSITIVE = "a hand-painted wooden treasure chest with iron fittings, highly detailed"
+NEGATIVE = "blurry, low quality, shadows, highlights, reflections, text, watermark"
+SDS_DEFAULTS = {"cfg": 50.0, "warmup": 50, "batch_size": 4}
+
+MODELS_NOTE = """
+**Model files** (ComfyUI/models/...):
+
+| file | folder | from (Hugging Face) |
+|---|---|---|
+{rows}
+
+`python -m flashtex texture MESH "PROMPT"` checks these on the server and lists what is missing.
+"""
+FILES = {
+    "sd15": (
+        "`v1-5-pruned-emaonly.safetensors`",
+        "checkpoints",
+        "stable-diffusion-v1-5/stable-diffusion-v1-5",
+    ),
+    "dreamshaper": ("`DreamShaper_8_pruned.safetensors`", "checkpoints", "Lykon/DreamShaper"),
+    "light": (
+        "`lightcontrolnet.safetensors` (its `diffusion_pytorch_model.safetensors`, renamed)",
+        "controlnet",
+        "kangled/lightcontrolnet",
+    ),
+    "depth": ("`control_v11f1p_sd15_depth.pth`", "controlnet", "lllyasviel/ControlNet-v1-1"),
+    "taesd": (
+        "`taesd_encoder.pth` + `taesd_decoder.pth` (VAE name `taesd`)",
+        "vae_approx",
+        "madebyollin/taesd",
+    ),
+}
+
+
+def models_note(*keys: str) -> str:
+    rows = "\n".join(f"| {FILES[k][0]} | `{FILES[k][1]}` | `{FILES[k][2]}` |" for k in keys)
+    return MODELS_NOTE.format(rows=rows)
+
+
+MESH_NOTE = (
+    "**Mesh:** in **FlashTex LoadMesh** click *upload* (it goes to `input/3d/`) or pick a GLB / glTF / OBJ / "
+    "PLY / STL there. UVs are made if the mesh has none."
+)
+
+
+def text_to_texture(checkpoint: str, control: str, depth: bool) -> dict:
+    """Stage 1 (reference sheet from the ControlNet) and stage 2 (SDS) on a checkpoint."""
+    mode = "depth" if depth else "light"
+    return {
+        "1": ("FlashTexLoadMesh", {"mesh_file": "3d/mesh.glb"}, None),
+        "2": ("FlashTexEnvironmentLight", {}, None),
+        "3": ("FlashTexRenderLightCondition", {"mesh": ["1", 0], "light": ["2", 0], "mode": mode}, None),
+        "4": ("CheckpointLoaderSimple", {"ckpt_name": checkpoint}, None),
+        "5": ("CLIPTextEncode", {"clip": ["4", 1], "text": POSITIVE}, "Positive prompt"),
+        "6": ("CLIPTextEncode", {"clip": ["4", 1], "text": NEGATIVE}, "Negative prompt"),
+        "7": ("ControlNetLoader", {"control_net_name": control}, None),
+        "8": (
+            "FlashTexLightControlNetApply",
+            {
+                "positive": ["5", 0],
+                "negative": ["6", 0],
+                "control_net": ["7", 0],
+                "image": ["3", 0],
+                "mode": mode,
+                "strength": 0.8 if depth else 1.0,
+            },
+            None,
+        ),
+        "9": ("EmptyLatentImage", {"width": 1024, "height": 1024, "batch_size": 1}, None),
+        "10": (
+            "KSampler",
+            {
+                "model": ["4", 0],
+                "positive": ["8", 0],
+                "negative": ["8", 1],
+                "latent_image": ["9", 0],
+                "seed": 0,
+                "steps": 20,
+                "cfg": 9.0 if depth else 7.5,
+                "sampler_name": "dpmpp_2m",
+                "scheduler": "karras",
+            },
+            None,
+        ),
+        "11": ("VAEDecode", {"samples": ["10", 0], "vae": ["4", 2]}, None),
+        "12": ("PreviewImage", {"images": ["11", 0]}, "Reference sheet"),
+        "13": ("FlashTexGridSplit", {"image": ["11", 0]}, None),
+        "14": ("FlashTexHashGridTexture", {}, None),
+        "15": ("VAELoader", {"vae_name": "taesd"}, "TAESD (SDS encoder)"),
+        "16": (
+            "FlashTexSDSOptimize",
+            {
+                "mesh": ["1", 0],
+                "texture": ["14", 0],
+                "reference_views": ["13", 0],
+                "views": ["3", 1],
+                "light": ["3", 2],
+                "model": ["4", 0],
+                "positive": ["8", 0],
+                "negative": ["8", 1],
+                "vae": ["15", 0],
+                "sds_control": ["8", 2],
+                "clip": ["4", 1],
+                "prompt": POSITIVE,
+                **SDS_DEFAULTS,
+            },
+            None,
+        ),
+        "17": ("FlashTexBakeUV", {"mesh": ["16", 1], "texture": ["16", 0], "resolution": 2048}, None),
+        "18": ("FlashTexExportGLB", {"baked": ["17", 0], "filename_prefix": "flashtex/texture"}, None),
+    }
+
+
+RELIGHTABLE_NOTE = """## FlashTex: relightable texture from a prompt
+
+1. {mesh}
+2. Write the prompt in **Positive prompt** (SDSOptimize's `prompt` adds *front / side / back view* per view: keep it the same text).
+3. Queue. Stage 1 renders the mesh under three materials (RenderLightCondition), LightControlNet turns that into four reference views (KSampler, see *Reference sheet*); stage 2 (SDSOptimize, 400 steps) fits a PBR texture to them and distils the model at random views under random light; BakeUV + ExportGLB write `output/flashtex/texture_*.glb` with albedo, roughness, metallic and normal maps.
+{models}
+Defaults are the paper's (CFG 50, t 0.1 -> 0.02, ControlNet strength 1 -> 0, batch 4 at 512^2).
+"""
+
+DEPTH_NOTE = """## FlashTex: fast depth-ControlNet variant
+
+The paper's faster, non-relightable variant: the stock SD1.5 depth ControlNet conditions on depth renders and SDS shades plain albedo (RenderLightCondition and LightControlNetApply in `depth` mode). Lighting may end up baked into the albedo.
+
+1. {mesh}
+2. Prompt in **Positive prompt** and SDSOptimize's `prompt`; queue.
+{models}
+"""
+
+DREAMSHAPER_NOTE = """## FlashTex on DreamShaper 8
+
+The relightable graph on another SD1.5 fine-tune: any SD1.5 checkpoint works in **Load Checkpoint**; LightControlNet stays the same.
+
+1. {mesh}
+2. Prompt in **Positive prompt** and SDSOptimize's `prompt`; queue.
+{models}
+"""
+
+REFERENCE_NOTE = """## FlashTex: texture from your own reference images
+
+No diffusion model: stage 2 fits the texture to four views you bring (from any image model, paint-overs or photos).
+
+1. {mesh}
+2. **Load Image**: one 2x2 sheet, tiles in the order front (azimuth 0), back (180), left raised (-75, elevation 15), right raised (75, elevation 15), camera distance 5, fov 30 deg, the object centred as FlashTex normalises it (RenderLightCondition shows the framing). Other cameras: set them in **FlashTex Views**.
+3. Queue: SDSOptimize (reconstruction + smoothness), BakeUV and ExportGLB write `output/flashtex/reference_*.glb`.
+
+Lighting in the photos ends up in the albedo; flat, even light works best.
+"""
+
+WORKFLOWS = {
+    "flashtex_relightable": (
+        text_to_texture("v1-5-pruned-emaonly.safetensors", "lightcontrolnet.safetensors", depth=False),
+        RELIGHTABLE_NOTE.format(mesh=MESH_NOTE, models=models_note("sd15", "light", "taesd")),
+    ),
+    "flashtex_depth": (
+        text_to_texture("v1-5-pruned-emaonly.safetensors", "control_v11f1p_sd15_depth.pth", depth=True),
+        DEPTH_NOTE.format(mesh=MESH_NOTE, models=models_note("sd15", "depth", "taesd")),
+    ),
+    "flashtex_dreamshaper": (
+        text_to_texture("DreamShaper_8_pruned.safetensors", "lightcontrolnet.safetensors", depth=False),
+        DREAMSHAPER_NOTE.format(mesh=MESH_NOTE, models=models_note("dreamshaper", "light", "taesd")),
+    ),
+    "flashtex_reference_images": (
+        {
+            "1": ("FlashTexLoadMesh", {"mesh_file": "3d/mesh.glb"}, None),
+            "2": ("LoadImage", {"image": "reference_sheet.png"}, "Reference sheet (2x2)"),
+            "3": ("FlashTexGridSplit", {"image": ["2", 0]}, None),
+            "4": ("FlashTexViews", {}, None),
+            "5": ("FlashTexEnvironmentLight", {}, None),
+            "6": ("FlashTexHashGridTexture", {}, None),
+            "7": (
+                "FlashTexSDSOptimize",
+                {
+                    "mesh": ["1", 0],
+                    "texture": ["6", 0],
+                    "reference_views": ["3", 0],
+                    "views": ["4", 0],
+                    "light": ["5", 0],
+                    "iterations": 300,
+                },
+                None,
+            ),
+            "8": ("FlashTexBakeUV", {"mesh": ["7", 1], "texture": ["7", 0], "resolution": 2048}, None),
+            "9": ("FlashTexExportGLB", {"baked": ["8", 0], "filename_prefix": "flashtex/reference"}, None),
+        },
+        REFERENCE_NOTE.format(mesh=MESH_NOTE),
+    ),
+}
+
+
+def default_value(inp) -> object:
+    if "default" in inp.opts:
+        return inp.opts["default"]
+    if inp.choices:
+        return inp.choices[0]
+    return {"INT": 0, "FLOAT": 0.0, "BOOLEAN": False, "STRING": ""}.get(inp.type, None)
+
+
+def full_inputs(info: dict, given: dict) -> dict:
+    """Every widget input (given or the default) plus the given links, in the node's order."""
+    out = {}
+    for name, inp in node_inputs(info).items():
+        if name in given:
+            out[name] = given[name]
+        elif inp.is_widget:
+            out[name] = default_value(inp)
+    unknown = set(given) - set(out)
+    if unknown:
+        raise ValueError(f"{info['name']}: no inputs {sorted(unknown)}")
+    return out
+
+
+def depths(graph: dict) -> dict[str, int]:
+    """Column of each node: one more than its deepest source."""
+    memo: dict[str, int] = {}
+
+    def depth(nid: str) -> int:
+        if nid not in memo:
+            sources = [v[0] for v in graph[nid][1].values() if isinstance(v, list)]
+            memo[nid] = 1 + max((depth(s) for s in sources), default=-1)
+        return memo[nid]
+
+    return {nid: depth(nid) for nid in graph}
+
+
+def build(graph: dict, note: str, object_info: dict) -> tuple[dict, dict]:
+    """(UI workflow, API workflow) of one graph description."""
+    api: dict = {}
+    for nid, (cls, given, title) in graph.items():
+        info = object_info[cls]
+        api[nid] = {
+            "class_type": cls,
+            "inputs": full_inputs(info, given),
+            "_meta": {"title": title or info.get("display_name") or cls},
+        }
+    col = depths(graph)
+    order = sorted(graph, key=lambda n: (col[n], int(n)))
+    rows: dict[int, float] = defaultdict(float)
+    links: list = []
+    out_links: dict[tuple[str, int], list[int]] = defaultdict(list)
+    nodes = []
+    for index, nid in enumerate(order):
+        cls, _, title = graph[nid]
+        info = object_info[cls]
+        inputs = node_inputs(info)
+        sockets = [(n, i.type) for n, i in inputs.items() if not i.is_widget]
+        sockets += list(extra_sockets(info).items())
+        sockets += [(n, i.type) for n, i in inputs.items() if i.is_widget]
+        ui_inputs = []
+        for slot, (name, typ) in enumerate(sockets):
+            entry = {"localized_name": name, "name": name, "type": typ, "link": None}
+            if name in inputs and inputs[name].is_widget:
+                entry["widget"] = {"name": name}
+            value = api[nid]["inputs"].get(name)
+            if isinstance(value, list):
+                src, src_slot = value
+                link_id = len(links) + 1
+                link_type = output_types(object_info[graph[src][0]])[src_slot]
+                links.append([link_id, int(src), src_slot, int(nid), slot, link_type])
+                out_links[(src, src_slot)].append(link_id)
+                entry["link"] = link_id
+            ui_inputs.append(entry)
+        values = []
+        for ws in widget_slots(info):
+            if ws.kind == "value":
+                values.append(api[nid]["inputs"][ws.input.name])
+            elif ws.kind == "control":
+                values.append("fixed")
+            elif ws.kind == "filter":
+                values.append("")
+            elif ws.kind == "upload":
+                values.append("image")
+        height = 46 + 24 * (len(values) + sum(1 for s in ui_inputs if "widget" not in s))
+        node = {
+            "id": int(nid),
+            "type": cls,
+            "pos": [460 + 380 * col[nid], 80 + rows[col[nid]]],
+            "size": [340, height],
+            "flags": {},
+            "order": index + 1,
+            "mode": 0,
+            "inputs": ui_inputs,
+            "outputs": [],
+            "properties": {"Node name for S&R": cls},
+            "widgets_values": values,
+        }
+        if title:
+            node["title"] = title
+        rows[col[nid]] += height + 60
+        nodes.append(node)
+    for node in nodes:
+        info = object_info[node["type"]]
+        names = info.get("output_name") or info.get("output")
+        for slot, typ in enumerate(output_types(info)):
+            got = out_links.get((str(node["id"]), slot))
+            node["outputs"].append(
+                {"localized_name": names[slot], "name": names[slot], "type": typ, "links": got or None}
+            )
+    note_id = max(int(n) for n in graph) + 1
+    nodes.insert(
+        0,
+        {
+            "id": note_id,
+            "type": "MarkdownNote",
+            "pos": [40, 80],
+            "size": [380, 620],
+            "flags": {},
+            "order": 0,
+            "mode": 0,
+            "inputs": [],
+            "outputs": [],
+            "properties": {},
+            "title": "Read me",
+            "widgets_values": [note.strip()],
+        },
+    )
+    ui = {
+        "last_node_id": note_id,
+        "last_link_id": len(links),
+        "nodes": nodes,
+        "links": links,
+        "groups": [],
+        "config": {},
+        "extra": {},
+        "version": 0.4,
+    }
+    return ui, api
+
+
+def write(path: Path, data: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data, indent=2) + "\n")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--server", help="a running ComfyUI with this pack (default: start one)")
+    args = ap.parse_args()
+    server = None
+    url = args.server
+    if url is None:
+        from comfy_server import ComfyServer
+
+        server = ComfyServer(Path(tempfile.mkdtemp(prefix="flashtex-workflows-")))
+        server.start()
+        url = server.url
+    try:
+        with urllib.request.urlopen(f"{url}/object_info", timeout=60) as r:
+            object_info = json.load(r)
+        for name, (graph, note) in WORKFLOWS.items():
+            ui, api = build(graph, note, object_info)
+            write(REPO / "workflows" / f"{name}.json", ui)
+            write(REPO / "workflows" / "api" / f"{name}.json", api)
+            print(f"wrote workflows/{name}.json and workflows/api/{name}.json")
+    finally:
+        if server is not None:
+            server.stop()
+
+
+if __name__ == "__main__":
+    main()
