@@ -636,3 +636,23 @@ def save_random_clip_l(path: str | Path, seed: int = 0) -> Path:
     """Write :func:`clip_l_state_dict` as fp16 safetensors (~246 MB) for CLIPLoader
     (``models/text_encoders``, type ``stable_diffusion``)."""
     return _save(clip_l_state_dict(seed), path, torch.float16)
+
+
+def save_tiny_checkpoint(path: str | Path, seed: int = 0) -> Path:
+    """A single-file SD1.5 checkpoint for CheckpointLoaderSimple (fp16, ~300 MB): the tiny UNet
+    (``model.diffusion_model.*``), the random CLIP-L (``cond_stage_model.transformer.*``) and
+    TAESD as its VAE (``first_stage_model.taesd_*``, which ComfyUI loads as a TAESD VAE)."""
+    sd = {f"model.diffusion_model.{k}": v for k, v in tiny_unet_state_dict(seed).items()}
+    clip = {k: v for k, v in clip_l_state_dict(seed).items() if k.startswith("text_model.")}
+    sd.update({f"cond_stage_model.transformer.{k}": v for k, v in clip.items()})
+    sd.update({f"first_stage_model.{k}": v for k, v in taesd_state_dict(seed).items()})
+    return _save(sd, path, torch.float16)
+
+
+def save_tiny_controlnet_pth(path: str | Path, seed: int = 0) -> Path:
+    """:func:`tiny_controlnet_state_dict` as a single-file ``.pth`` (torch.save, ldm layout, fp16),
+    the format of ControlNet 1.1 releases such as ``control_v11f1p_sd15_depth.pth``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save({k: v.half() for k, v in tiny_controlnet_state_dict(seed).items()}, path)
+    return path
