@@ -124,7 +124,8 @@ def main() -> None:
     print(f"\nmedians over {len(rows)} SDS iterations, batch 4 at {res}^2, {args.threads} threads:")
     for k in ("diffusion", "encoder", "pack", "total"):
         print(f"  {k:10s} {med[k]:8.2f} s  {100 * med[k] / med['total']:5.1f} %")
-    print(f"pack share {100 * med['pack'] / med['total']:.1f} % (target <= 10 %)")
+    share = statistics.median(r["pack"] / r["total"] for r in rows)
+    print(f"pack share, median over iterations: {100 * share:.1f} % (target <= 10 %)")
     print(f"peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20:.2f} GiB")
 
 

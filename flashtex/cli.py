@@ -50,6 +50,7 @@ def _demo(args: argparse.Namespace) -> int:
         texture_size=args.texture_size,
         seed=args.seed,
         log=lambda s: print(s, flush=True),
+        preview=args.preview,
     )
     return 0
 
@@ -112,6 +113,9 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--resolution", type=int, default=256, help="render size per view during optimisation")
     demo.add_argument("--texture-size", type=int, default=1024, help="baked map size, 512..4096")
     demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument(
+        "--preview", help="also write PREVIEW.png and PREVIEW_relight.gif (an animated relight)"
+    )
 
     tex = sub.add_parser(
         "texture",

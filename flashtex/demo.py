@@ -14,15 +14,15 @@ import torch
 
 from .bake import BakedMesh, bake_field, ensure_uv
 from .cameras import canonical_cameras
-from .envlight import EnvironmentLight, studio_environment
+from .envlight import EnvironmentLight, outdoor_environment, studio_environment
 from .gltf import write_glb
 from .hashgrid import HashGridConfig, HashGridField
 from .mesh import Mesh
 from .optimize import AlbedoSmoothnessTerm, OptimizeConfig, ReconstructionTerm, optimize_field
 from .procedural import ProceduralField
-from .render import RenderMesh, material_from_field, shade_surface, surface
+from .render import RenderMesh, material_from_field, material_from_maps, shade_surface, surface
 from .samples import vase_mesh
-from .turntable import linear_to_display
+from .turntable import linear_to_display, render_turntable
 
 
 def reference_views(mesh: RenderMesh, field, cameras, light, resolution: int) -> torch.Tensor:
@@ -40,8 +40,13 @@ def run_demo(
     texture_size: int = 1024,
     seed: int = 0,
     log: Callable[[str], None] = print,
+    preview: str | None = None,
 ) -> dict:
-    """Run the default job and write ``output`` (GLB). Returns timings and the final losses."""
+    """Run the default job and write ``output`` (GLB). Returns timings and the final losses.
+
+    With ``preview`` (a path without extension) it also writes ``<preview>.png`` (the reference
+    views above renders of the baked GLB at the same cameras under another light) and
+    ``<preview>_relight.gif`` (the baked result, the outdoor light turning around it)."""
     t0 = time.perf_counter()
     mesh = ensure_uv(mesh or vase_mesh(), "auto", texture_size)
     rm = RenderMesh.from_mesh(mesh)
@@ -64,4 +69,31 @@ def run_demo(
     write_glb(BakedMesh(mesh, maps), output, extras={"flashtex": {"job": "demo", "iterations": iterations}})
     seconds = time.perf_counter() - t0
     log(f"[flashtex] wrote {output} in {seconds:.0f} s (optimisation {result.seconds:.0f} s)")
+    if preview:
+        write_preview(preview, RenderMesh.from_mesh(mesh), maps, refs, cams)
+        log(f"[flashtex] wrote {preview}.png and {preview}_relight.gif")
     return {"seconds": seconds, "optimize_seconds": result.seconds, "losses": result.losses}
+
+
+def write_preview(
+    stem: str, mesh: RenderMesh, maps, references: torch.Tensor, cameras, size: int = 256
+) -> None:
+    """``<stem>.png``: references (top row) over the baked result at the same views under the
+    outdoor light (bottom row); ``<stem>_relight.gif``: 24 frames of that light turning."""
+    import numpy as np
+    from PIL import Image
+
+    light = EnvironmentLight(outdoor_environment())
+    with torch.no_grad():
+        surf = surface(mesh, cameras, size, size)
+        relit = linear_to_display(shade_surface(surf, material_from_maps(maps, surf), light))
+        refs = torch.nn.functional.interpolate(references.permute(0, 3, 1, 2), size=(size, size), mode="area")
+        sheet = torch.cat([torch.cat(list(refs.permute(0, 2, 3, 1)), 1), torch.cat(list(relit), 1)], 0)
+        frames = render_turntable(mesh, light, maps=maps, frames=24, size=size)
+
+    def image(t: torch.Tensor):
+        return Image.fromarray((t.clamp(0, 1).numpy() * 255 + 0.5).astype(np.uint8))
+
+    image(sheet).save(f"{stem}.png")
+    gif = [image(f) for f in frames]
+    gif[0].save(f"{stem}_relight.gif", save_all=True, append_images=gif[1:], duration=83, loop=0)

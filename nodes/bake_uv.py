@@ -47,7 +47,7 @@ class BakeUV(io.ComfyNode):
                     "meshes); 0 = whole mesh in one xatlas call. Crashes are retried with smaller parts.",
                 ),
             ],
-            outputs=[BAKED.Output("baked")],
+            outputs=[BAKED.Output("baked", display_name="baked")],
         )
 
     @classmethod

@@ -42,7 +42,7 @@ class EnvironmentLightNode(io.ComfyNode):
                 ),
                 io.Float.Input("intensity", default=1.0, min=0.0, max=100.0, step=0.05),
             ],
-            outputs=[LIGHT.Output("light")],
+            outputs=[LIGHT.Output("light", display_name="light")],
         )
 
     @classmethod

@@ -33,10 +33,20 @@ class ExportGLB(io.ComfyNode):
                 ),
             ],
             outputs=[
-                io.String.Output("glb_path", tooltip="Relative to the output folder (for Preview3D)."),
-                io.Image.Output("base_color", tooltip="sRGB albedo map."),
-                io.Image.Output("metallic_roughness", tooltip="G = roughness, B = metallic (linear)."),
-                io.Image.Output("normal", tooltip="Tangent-space normal map (OpenGL, green up)."),
+                io.String.Output(
+                    "glb_path",
+                    display_name="glb_path",
+                    tooltip="Relative to the output folder (for Preview3D).",
+                ),
+                io.Image.Output("base_color", display_name="base_color", tooltip="sRGB albedo map."),
+                io.Image.Output(
+                    "metallic_roughness",
+                    display_name="metallic_roughness",
+                    tooltip="G = roughness, B = metallic (linear).",
+                ),
+                io.Image.Output(
+                    "normal", display_name="normal", tooltip="Tangent-space normal map (OpenGL, green up)."
+                ),
             ],
         )
 

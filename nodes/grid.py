@@ -21,7 +21,7 @@ class GridSplit(io.ComfyNode):
                 io.Int.Input("rows", default=2, min=1, max=8),
                 io.Int.Input("cols", default=2, min=1, max=8),
             ],
-            outputs=[io.Image.Output("views")],
+            outputs=[io.Image.Output("views", display_name="views")],
         )
 
     @classmethod
@@ -43,7 +43,7 @@ class GridCombine(io.ComfyNode):
                 io.Int.Input("rows", default=2, min=1, max=8),
                 io.Int.Input("cols", default=2, min=1, max=8),
             ],
-            outputs=[io.Image.Output("image")],
+            outputs=[io.Image.Output("image", display_name="image")],
         )
 
     @classmethod

@@ -50,7 +50,7 @@ class HashGridTexture(io.ComfyNode):
                     tooltip="Fitting steps when init_mesh is connected.",
                 ),
             ],
-            outputs=[TEXTURE.Output("texture")],
+            outputs=[TEXTURE.Output("texture", display_name="texture")],
         )
 
     @classmethod

@@ -43,7 +43,11 @@ class RenderLightCondition(io.ComfyNode):
                 LIGHT.Input("light", optional=True, tooltip="Default: the built-in studio environment."),
                 VIEWS.Input("views", optional=True, tooltip="Default: the four FlashTex reference views."),
             ],
-            outputs=[io.Image.Output("condition"), VIEWS.Output("views_used"), LIGHT.Output("light_used")],
+            outputs=[
+                io.Image.Output("condition", display_name="condition"),
+                VIEWS.Output("views_used", display_name="views_used"),
+                LIGHT.Output("light_used", display_name="light_used"),
+            ],
         )
 
     @classmethod

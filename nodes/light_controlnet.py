@@ -42,7 +42,7 @@ class LightControlNetApply(io.ComfyNode):
             outputs=[
                 io.Conditioning.Output("positive_out", display_name="positive"),
                 io.Conditioning.Output("negative_out", display_name="negative"),
-                CONTROL.Output("sds_control"),
+                CONTROL.Output("sds_control", display_name="sds_control"),
             ],
         )
 

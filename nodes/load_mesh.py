@@ -46,7 +46,11 @@ class LoadMesh(io.ComfyNode):
                     tooltip="Refuse meshes with more triangles than this (decimate big scans first).",
                 ),
             ],
-            outputs=[MESH.Output("mesh"), io.Int.Output("faces"), io.Boolean.Output("has_uv")],
+            outputs=[
+                MESH.Output("mesh", display_name="mesh"),
+                io.Int.Output("faces", display_name="faces"),
+                io.Boolean.Output("has_uv", display_name="has_uv"),
+            ],
         )
 
     @classmethod

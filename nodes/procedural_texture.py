@@ -40,7 +40,7 @@ class ProceduralTexture(io.ComfyNode):
                     tooltip="Tilt of the tangent-space normal; 0 = flat.",
                 ),
             ],
-            outputs=[TEXTURE.Output("texture")],
+            outputs=[TEXTURE.Output("texture", display_name="texture")],
         )
 
     @classmethod

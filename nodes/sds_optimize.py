@@ -161,7 +161,10 @@ class SDSOptimize(io.ComfyNode):
                 ),
                 *_sds_inputs(),
             ],
-            outputs=[TEXTURE.Output("trained_texture"), MESH.Output("mesh_with_uv")],
+            outputs=[
+                TEXTURE.Output("trained_texture", display_name="trained_texture"),
+                MESH.Output("mesh_with_uv", display_name="mesh_with_uv"),
+            ],
         )
 
     @classmethod

@@ -32,7 +32,7 @@ class RenderTurntable(io.ComfyNode):
                 TEXTURE.Input("texture", optional=True),
                 LIGHT.Input("light", optional=True, tooltip="Default: the built-in studio environment."),
             ],
-            outputs=[io.Image.Output("images")],
+            outputs=[io.Image.Output("images", display_name="images")],
         )
 
     @classmethod

@@ -41,7 +41,7 @@ class Views(io.ComfyNode):
                 ),
                 io.Float.Input("fov_deg", default=30.0, min=1.0, max=120.0, step=0.5),
             ],
-            outputs=[VIEWS.Output("views")],
+            outputs=[VIEWS.Output("views", display_name="views")],
         )
 
     @classmethod

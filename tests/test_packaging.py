@@ -23,14 +23,23 @@ def test_requirements_txt_matches_pyproject():
 
 
 def test_registry_fields():
+    """The Comfy Registry's pyproject rules (docs.comfy.org/registry/specifications)."""
     project = pyproject()["project"]
-    assert re.fullmatch(r"[a-z0-9][a-z0-9-]{0,99}", project["name"])  # Comfy Registry node id rules
-    assert re.fullmatch(r"\d+\.\d+\.\d+", project["version"])  # SemVer
-    assert project["requires-python"] == ">=3.10"
-    assert "Repository" in project["urls"]
-    comfy = pyproject()["tool"]["comfy"]
-    assert {"PublisherId", "DisplayName", "Icon"} <= comfy.keys()
+    name = project["name"]
+    # node id: < 100 characters of letters, digits, - _ .; starts with a letter; no two special
+    # characters in a row; and by the registry's advice without "comfyui" in it.
+    assert re.fullmatch(r"[A-Za-z][A-Za-z0-9._-]{0,98}", name) and not re.search(r"[._-]{2}", name)
+    assert "comfyui" not in name.lower()
+    assert re.fullmatch(r"\d+\.\d+\.\d+", project["version"])  # SemVer X.Y.Z
+    assert project["license"] == {"file": "LICENSE"}
     assert "GNU GENERAL PUBLIC LICENSE" in (REPO / "LICENSE").read_text()[:200]
+    assert project["requires-python"] == ">=3.10"
+    assert project["description"] and (REPO / project["readme"]).is_file()
+    assert project["urls"]["Repository"].startswith("https://github.com/")
+    comfy = pyproject()["tool"]["comfy"]
+    assert re.fullmatch(r"[a-z0-9-]+", comfy["PublisherId"])
+    assert comfy["DisplayName"] and "Icon" in comfy
+    assert re.fullmatch(r">=\d+\.\d+\.\d+", comfy["requires-comfyui"])
 
 
 def test_library_imports_without_comfyui():
