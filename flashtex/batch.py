@@ -44,7 +44,9 @@ MESH_EXTENSIONS = (".glb", ".gltf", ".obj", ".ply", ".stl")
 DEFAULT_WORKFLOW = Path(__file__).resolve().parents[1] / "workflows" / "api" / "flashtex_relightable.json"
 JOB_COLUMNS = ("mesh", "prompt", "seed", "negative")
 UPLOAD_SUBFOLDER = "3d"
-MAX_SEED = 2**63 - 1
+# How long to wait for a server that stopped answering (a restart loads models and custom nodes).
+SERVER_GRACE_S = 300.0
+MAX_SEED = 2**31 - 1  # the largest seed every target takes (the pack's nodes stop at 2^31 - 1)
 
 POSITIVE_TITLE = "positive prompt"
 NEGATIVE_TITLE = "negative prompt"
@@ -341,7 +343,8 @@ def patch_workflow(
             inputs["filename_prefix"] = f"flashtex/batch/{job_id}"
         if prompt:
             name = _set_text(node, TEXT_INPUTS) if title == POSITIVE_TITLE else None
-            if name is None and ct == OPTIMIZE:
+            if name is None and ct == OPTIMIZE and _is_link(inputs.get("clip")):
+                # SDSOptimize reads its prompt only with a CLIP connected (view prompts).
                 name = _set_text(node, ("prompt",))
             if name is not None:
                 inputs[name] = prompt
@@ -741,7 +744,7 @@ def _schedule(
                 # Nothing running and no server free: all are down (unusable ones never come back).
                 now = time.monotonic()
                 all_down_since = all_down_since or now
-                if now - all_down_since > 10.0:
+                if now - all_down_since > SERVER_GRACE_S:
                     reasons = "; ".join(dict.fromkeys(s.down_reason for s in pool if not s.unusable))
                     left = list(todo)
                     todo.clear()

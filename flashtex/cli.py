@@ -94,9 +94,11 @@ def _texture(args: argparse.Namespace) -> int:
 
 
 def _seed(text: str) -> int:
+    from .batch import MAX_SEED
+
     value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError("a seed is a whole number >= 0")
+    if not 0 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"a seed is a whole number in 0..{MAX_SEED}")
     return value
 
 

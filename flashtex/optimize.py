@@ -247,10 +247,10 @@ def optimize_field(
     gen = torch.Generator().manual_seed(config.seed)
     result = OptimizeResult(trained)
     t0 = time.perf_counter()
-    # Terms may draw from the global RNG (a VAE encoder samples its posterior): seed it too, and
+    # Terms may draw from the global CPU RNG (a guidance adapter's model code): seed it too, and
     # leave the caller's state as it was.
     with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(config.seed)
+        torch.default_generator.manual_seed(config.seed)
         for step in range(config.iterations):
             ctx = StepContext(step, trained, mesh, config, gen)
             opt.zero_grad(set_to_none=True)

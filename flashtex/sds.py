@@ -103,20 +103,29 @@ class SDSConfig:
 
 
 def annealed(progress: float, start: float, end: float) -> float:
-    """Linear from ``start`` at progress 0 to ``end`` at progress 1 (progress clamped to [0, 1])."""
+    """Linear from ``start`` at progress 0 to ``end`` at progress 1 (progress clamped to [0, 1]).
+
+    Example:
+        >>> round(annealed(0.5, 0.1, 0.02), 6)
+        0.06
+    """
     p = min(max(progress, 0.0), 1.0)
     return start + (end - start) * p
 
 
 def sds_weight(alpha_bar: float) -> float:
-    """w(t) = sqrt(abar) (1 - abar), the official code's weighting."""
+    """w(t) = sqrt(abar) (1 - abar), the official code's weighting.
+
+    Raises:
+        ValueError: ``alpha_bar`` outside (0, 1].
+    """
     if not 0.0 < alpha_bar <= 1.0:
         raise ValueError(f"alpha_bar must be in (0, 1]. Got {alpha_bar}")
     return math.sqrt(alpha_bar) * (1.0 - alpha_bar)
 
 
 def view_names(cameras: Cameras) -> list[str]:
-    """ "front" within 45 deg of azimuth 0, "back" within 45 deg of 180, else "side"."""
+    """Per camera: "front" within 45 deg of azimuth 0, "back" within 45 deg of 180, else "side"."""
     az = torch.remainder(cameras.azimuth_deg + 180.0, 360.0) - 180.0  # (-180, 180]
     names = []
     for a in az.abs().tolist():
@@ -132,6 +141,12 @@ def sds_loss(
     Args:
         latents: (B, C, h, w) with gradient; eps_pred, noise: (B, C, h, w), no gradient needed.
         grad_clip: elementwise bound of the gradient, 0 for none.
+
+    Returns:
+        () float32 scalar (NaN/inf in the residual count as 0).
+
+    Raises:
+        ValueError: the three shapes differ.
     """
     if latents.shape != eps_pred.shape or latents.shape != noise.shape:
         raise ValueError(

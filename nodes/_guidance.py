@@ -22,6 +22,8 @@ import comfy.samplers
 import torch
 
 SUPPORTED_LATENTS = (comfy.latent_formats.SD15, comfy.latent_formats.SDXL)
+# Parts of a VAE model that encoding does not use (SD's AutoencoderKL, TAESD), left out of the copy.
+DECODER_PARTS = ("decoder", "post_quant_conv", "taesd_decoder")
 
 
 @dataclass
@@ -36,13 +38,18 @@ class SDSControl:
     applied: list = field(default_factory=list)
 
 
-def _strip(control, applied: list):
-    """A copy of a conditioning's ControlNet chain without the controls in ``applied``."""
+def _kept(control, applied: list) -> list:
+    """The controls of a conditioning's ControlNet chain that are not in ``applied``, top first."""
     chain = []
     while control is not None:
         if not any(control is a for a in applied):
             chain.append(control)
         control = control.previous_controlnet
+    return chain
+
+
+def _rebuilt(chain: list):
+    """Copies of ``chain`` (top first) linked in the same order; None for an empty chain."""
     prev = None
     for c in reversed(chain):
         prev = c.copy().set_previous_controlnet(prev)
@@ -90,8 +97,8 @@ class ComfyGuidance:
         positive: CONDITIONING, or a dict view name -> CONDITIONING (``"front"``, ``"side"``,
             ``"back"``) for view-dependent prompts. negative: CONDITIONING.
         cfg: classifier-free guidance scale (50 in FlashTex).
-        control: the :class:`SDSControl` of LightControlNetApply, or None.
-        model_name: how errors refer to the model.
+        control: the :class:`SDSControl` of LightControlNetApply, or None. Its stage-1 strength and
+            start/end range do not apply here: SDS anneals the strength itself over the whole run.
     """
 
     def __init__(self, model, positive, negative, vae, cfg: float, control: SDSControl | None = None):
@@ -141,13 +148,15 @@ class ComfyGuidance:
         out = []
         for emb, opts in conditioning:
             d = opts.copy()
-            prev = d.get("control")
-            key = id(prev)
+            kept = _kept(d.get("control"), control.applied)
+            # One SDS control per remaining chain, shared by positive and negative, so ComfyUI can
+            # batch cond and uncond into one UNet call.
+            key = tuple(id(c) for c in kept)
             if key not in memo:
                 c = control.control_net.copy().set_cond_hint(
                     torch.zeros(1, 3, 8, 8), 1.0, (0.0, 1.0), vae=control.vae
                 )
-                c.set_previous_controlnet(_strip(prev, control.applied))
+                c.set_previous_controlnet(_rebuilt(kept))
                 memo[key] = c
                 self.controls.append(c)
             d["control"] = memo[key]
@@ -157,11 +166,13 @@ class ComfyGuidance:
 
     def encode(self, images: torch.Tensor) -> torch.Tensor:
         vae = self.vae
-        comfy.model_management.load_models_gpu([vae.patcher])
         if self._encoder is None:
+            comfy.model_management.load_models_gpu([vae.patcher])
             # ComfyUI loads weights inside inference mode, and autograd cannot save inference tensors
-            # for the backward pass: train through a private copy, its weights frozen.
-            self._encoder = copy.deepcopy(vae.first_stage_model).requires_grad_(False)
+            # for the backward pass: train through a private copy of the encoding half, frozen.
+            model = vae.first_stage_model
+            skip = {id(getattr(model, n)): None for n in DECODER_PARTS if getattr(model, n, None) is not None}
+            self._encoder = copy.deepcopy(model, memo=skip).requires_grad_(False)
         x = vae.process_input(images.movedim(-1, 1)).to(vae.device, vae.vae_dtype)
         return self.latent_format.process_in(self._encoder.encode(x).float())
 

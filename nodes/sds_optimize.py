@@ -32,9 +32,17 @@ D = OptimizeConfig()
 S = SDSConfig()
 
 
-def _sds_term(model, positive, negative, vae, sds_control, clip, prompt, cfg, light, views, **knobs):
+def _sds_term(
+    model, positive, negative, vae, sds_control, clip, prompt: str, cfg: float, light, views, **knobs
+) -> SDSTerm:
+    """The SDS loss term for the connected diffusion model (raises ValueError naming the fix)."""
     if positive is None or negative is None or vae is None:
         raise ValueError("with a model connected, connect positive, negative and vae too")
+    if sds_control is None and any("control" in opts for _, opts in [*positive, *negative]):
+        raise ValueError(
+            "the conditioning carries a ControlNet but sds_control is not connected, so every SDS view "
+            "would be conditioned on the stage-1 sheet; connect LightControlNetApply's sds_control"
+        )
     positives = positive
     if clip is not None and prompt.strip():
         positives = {
@@ -60,9 +68,13 @@ def _sds_inputs() -> list:
         io.Conditioning.Input(
             "positive", optional=True, tooltip="From LightControlNetApply (or a text encode)."
         ),
-        io.Conditioning.Input("negative", optional=True),
+        io.Conditioning.Input(
+            "negative", optional=True, tooltip="From LightControlNetApply (or a text encode)."
+        ),
         io.Vae.Input(
-            "vae", optional=True, tooltip="Encoder for SDS: TAESD (vae_approx) is ~5x faster than the SD VAE."
+            "vae",
+            optional=True,
+            tooltip="SDS encoder (gradients flow through it): TAESD (vae_approx) is far cheaper than SD VAE.",
         ),
         CONTROL.Input(
             "sds_control", optional=True, tooltip="From LightControlNetApply: re-renders its image per view."
@@ -70,7 +82,13 @@ def _sds_inputs() -> list:
         io.Clip.Input(
             "clip", optional=True, tooltip="With prompt: adds 'front/side/back view' per SDS view."
         ),
-        io.String.Input("prompt", multiline=True, default="", optional=True),
+        io.String.Input(
+            "prompt",
+            multiline=True,
+            default="",
+            optional=True,
+            tooltip="With clip: the prompt again; each SDS view gets ', front/side/back view' appended.",
+        ),
         f(
             "cfg",
             default=50.0,
@@ -80,7 +98,14 @@ def _sds_inputs() -> list:
             optional=True,
             tooltip="SDS guidance scale (paper: 50).",
         ),
-        f("lambda_sds", default=S.lambda_sds, min=0.0, max=1e4, optional=True),
+        f(
+            "lambda_sds",
+            default=S.lambda_sds,
+            min=0.0,
+            max=1e4,
+            optional=True,
+            tooltip="Weight of the SDS loss.",
+        ),
         f(
             "t_max",
             default=S.t_max,
@@ -106,7 +131,7 @@ def _sds_inputs() -> list:
             max=10.0,
             step=0.01,
             optional=True,
-            tooltip="0: no clipping.",
+            tooltip="Elementwise bound of the SDS gradient on the latents (paper: 0.1); 0: no clipping.",
         ),
         f(
             "control_strength_start",
@@ -115,8 +140,17 @@ def _sds_inputs() -> list:
             max=2.0,
             step=0.01,
             optional=True,
+            tooltip="ControlNet strength at the first SDS step; it falls linearly to the end value.",
         ),
-        f("control_strength_end", default=S.control_strength_end, min=0.0, max=2.0, step=0.01, optional=True),
+        f(
+            "control_strength_end",
+            default=S.control_strength_end,
+            min=0.0,
+            max=2.0,
+            step=0.01,
+            optional=True,
+            tooltip="ControlNet strength at the last SDS step (paper: 0).",
+        ),
         io.Int.Input(
             "batch_size", default=S.batch_size, min=1, max=16, optional=True, tooltip="Views per SDS step."
         ),

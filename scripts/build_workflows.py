@@ -24,7 +24,11 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(REPO / "tests")]
 
+sys.path.insert(0, str(REPO))
+
 from workflow_check import extra_sockets, node_inputs, output_types, widget_slots  # noqa: E402
+
+from flashtex.model_files import MODEL_FILES  # noqa: E402
 
 POSITIVE = "a hand-painted wooden treasure chest with iron fittings, highly detailed"
 NEGATIVE = "blurry, low quality, shadows, highlights, reflections, text, watermark"
@@ -39,30 +43,27 @@ MODELS_NOTE = """
 
 `python -m flashtex texture MESH "PROMPT"` checks these on the server and lists what is missing.
 """
+# Keys of flashtex.model_files.MODEL_FILES, the one publication table.
 FILES = {
-    "sd15": (
-        "`v1-5-pruned-emaonly.safetensors`",
-        "checkpoints",
-        "stable-diffusion-v1-5/stable-diffusion-v1-5",
-    ),
-    "dreamshaper": ("`DreamShaper_8_pruned.safetensors`", "checkpoints", "Lykon/DreamShaper"),
-    "light": (
-        "`lightcontrolnet.safetensors` (its `diffusion_pytorch_model.safetensors`, renamed)",
-        "controlnet",
-        "kangled/lightcontrolnet",
-    ),
-    "depth": ("`control_v11f1p_sd15_depth.pth`", "controlnet", "lllyasviel/ControlNet-v1-1"),
-    "taesd": (
-        "`taesd_encoder.pth` + `taesd_decoder.pth` (VAE name `taesd`)",
-        "vae_approx",
-        "madebyollin/taesd",
-    ),
+    "sd15": "v1-5-pruned-emaonly.safetensors",
+    "dreamshaper": "dreamshaper_8_pruned.safetensors",
+    "light": "lightcontrolnet.safetensors",
+    "depth": "control_v11f1p_sd15_depth.pth",
+    "taesd": "taesd",
 }
 
 
 def models_note(*keys: str) -> str:
-    rows = "\n".join(f"| {FILES[k][0]} | `{FILES[k][1]}` | `{FILES[k][2]}` |" for k in keys)
-    return MODELS_NOTE.format(rows=rows)
+    rows = []
+    for key in keys:
+        m = MODEL_FILES[FILES[key]]
+        names = " + ".join(f"`{n}`" for n in (m.save_as or m.files))
+        if m.save_as:
+            names += f" (download {' + '.join(f'`{f}`' for f in m.files)} and rename)"
+        if m.note:
+            names += f"; {m.note}"
+        rows.append(f"| {names} | `{m.folder}` | `{m.repo}` |")
+    return MODELS_NOTE.format(rows="\n".join(rows))
 
 
 MESH_NOTE = (

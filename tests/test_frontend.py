@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
 import subprocess
 from pathlib import Path
 
@@ -52,14 +53,26 @@ def frontend(comfy) -> dict:
     types = {n["type"] for p in UI_FILES for n in json.loads(p.read_text())["nodes"]}
     types |= {t for t in comfy.object_info() if t.startswith("FlashTex")}
     cmd = ["node", str(SCRIPT), "--url", comfy.url, "--widgets", ",".join(sorted(types))]
-    proc = subprocess.run(
-        [*cmd, *map(str, UI_FILES)], capture_output=True, text=True, timeout=120, cwd=REPO, check=False
-    )
-    lines = proc.stdout.strip().splitlines()
-    assert lines, f"frontend_check.js printed nothing (rc {proc.returncode}):\n{proc.stderr[-3000:]}"
+    # Its own process group: on a timeout the browser it started goes down with it.
+    with subprocess.Popen(
+        [*cmd, *map(str, UI_FILES)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=REPO,
+        start_new_session=True,
+    ) as proc:
+        try:
+            stdout, stderr = proc.communicate(timeout=180)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            stdout, stderr = proc.communicate()
+            pytest.fail(f"frontend_check.js ran over 180 s:\n{stderr[-3000:]}")
+    lines = stdout.strip().splitlines()
+    assert lines, f"frontend_check.js printed nothing (rc {proc.returncode}):\n{stderr[-3000:]}"
     result = json.loads(lines[-1])
-    assert "fatal" not in result, f"frontend_check.js failed: {result['fatal']}\n{proc.stderr[-3000:]}"
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "fatal" not in result, f"frontend_check.js failed: {result['fatal']}\n{stderr[-3000:]}"
+    assert proc.returncode == 0, stderr[-3000:]
     return result
 
 

@@ -181,13 +181,18 @@ def test_patch_fills_primitive_strings_and_optimize_prompt_inputs():
         },
         "3": {
             "class_type": "FlashTexSDSOptimize",
-            "inputs": {"prompt": "p", "negative_prompt": "n", "seed": 0},
+            "inputs": {"prompt": "p", "negative_prompt": "n", "seed": 0, "clip": ["5", 1]},
         },
         "4": {"class_type": "FlashTexExportGLB", "inputs": {"filename_prefix": "x"}},
+        "5": {"class_type": "CheckpointLoaderSimple", "inputs": {"ckpt_name": "sd.safetensors"}},
     }
     p = patch_workflow(g, "b.glb", "moss", None, "shiny", "a" * 16)
     assert p["2"]["inputs"]["value"] == "moss"
-    assert p["3"]["inputs"] == {"prompt": "moss", "negative_prompt": "shiny", "seed": 0}
+    assert p["3"]["inputs"] == {"prompt": "moss", "negative_prompt": "shiny", "seed": 0, "clip": ["5", 1]}
+    # Without a CLIP, SDSOptimize ignores its prompt: it is no prompt target.
+    del g["3"]["inputs"]["clip"], g["2"]
+    with pytest.raises(WorkflowError, match='title "Positive prompt"'):
+        patch_workflow(g, "b.glb", "moss", None, "", "a" * 16)
 
 
 def test_patch_errors_when_the_job_has_no_target():

@@ -95,7 +95,9 @@ def test_sds_gradient_reaches_the_field_and_follows_the_control_image(g, tiny, b
         grads.append(grad)
     # Same views, light, noise and t; only the conditioning image (light vs depth) differs.
     assert (grads[0] - grads[1]).abs().max() > 1e-3 * grads[0].abs().max()
-    # The VAE's weights were kept out of the graph.
+    # The encoder is a frozen private copy without the decoder; the VAE itself is untouched.
+    assert not any(p.requires_grad for p in guide._encoder.parameters())
+    assert guide._encoder.taesd_decoder is None and tiny["vae"].first_stage_model.taesd_decoder is not None
     assert all(p.grad is None for p in tiny["vae"].first_stage_model.parameters())
 
 
@@ -128,3 +130,74 @@ def test_unsupported_models_and_vaes_are_named(g, tiny):
     flow.add_object_patch("model_sampling", Flow())
     with pytest.raises(ValueError, match="CONST sampling|Flow sampling"):
         g.ComfyGuidance(flow, positive, negative, tiny["vae"], 50.0)
+
+
+def test_model_patches_are_honoured(g, tiny):
+    """RescaleCFG (what the official code uses at 0.7) changes the guided prediction."""
+    import comfy_extras.nodes_model_advanced as advanced
+
+    positive, negative = conds()
+    rescaled = advanced.RescaleCFG().patch(tiny["model"], 0.7)[0]
+    gen = torch.Generator().manual_seed(3)
+    latents, noise = torch.randn(1, 4, 8, 8, generator=gen), torch.randn(1, 4, 8, 8, generator=gen)
+    plain = g.ComfyGuidance(tiny["model"], positive, negative, tiny["vae"], 50.0)
+    patched = g.ComfyGuidance(rescaled, positive, negative, tiny["vae"], 50.0)
+    eps_plain = plain.predict_noise(latents, 0.1, noise, None, 1.0, None)
+    eps_rescaled = patched.predict_noise(latents, 0.1, noise, None, 1.0, None)
+    assert torch.isfinite(eps_rescaled).all()
+    assert (eps_plain - eps_rescaled).abs().max() > 1e-3
+
+
+def test_seeded_sds_run_is_deterministic_on_cpu(g, tiny, ball):
+    from flashtex.optimize import Schedule, optimize_field
+
+    results = []
+    for _ in range(2):
+        guide, light = guidance(g, tiny, ball)
+        torch.manual_seed(0)
+        field = HashGridField(HashGridConfig(levels=4, log2_table_size=10, hidden=16))
+        term = SDSTerm(guide, light, SDSConfig(batch_size=2))
+        config = OptimizeConfig(iterations=3, resolution=64, warmup=0, seed=11)
+        out = optimize_field(field, ball, [term], config, Schedule(warmup=0, alternate=True))
+        assert [list(r) for r in out.losses] == [["sds"], [], ["sds"]]  # odd steps: recon (none here)
+        results.append(torch.cat([p.detach().flatten() for p in out.field.parameters()]))
+    torch.testing.assert_close(results[0], results[1], rtol=0, atol=0)
+
+
+def test_noise_prediction_equals_cfg_of_the_models_own_outputs(g, tiny, ball):
+    """Known values: eps = eps_u + cfg (eps_c - eps_u) with eps_* = (x_t - x0_*) / sigma, where x0_* is
+    the model's own denoised output (``apply_model``) at x_t = z + sigma eps, z the model-space latent."""
+    positive, negative = conds()
+    guide = g.ComfyGuidance(tiny["model"], positive, negative, tiny["vae"], 50.0)
+    gen = torch.Generator().manual_seed(4)
+    latents, noise = torch.randn(2, 4, 8, 8, generator=gen), torch.randn(2, 4, 8, 8, generator=gen)
+    t = 0.07
+    ours = guide.predict_noise(latents, t, noise, None, 1.0, None)
+    sigma = guide.sampling.percent_to_sigma(1.0 - t)
+    x_t = latents + sigma * noise
+    sigmas = torch.full((2,), sigma)
+    with torch.no_grad():
+        eps = [
+            (x_t - tiny["model"].model.apply_model(x_t, sigmas, c_crossattn=c[0][0].expand(2, -1, -1)))
+            / sigma
+            for c in (positive, negative)
+        ]
+    torch.testing.assert_close(ours, eps[1] + 50.0 * (eps[0] - eps[1]), rtol=1e-3, atol=1e-3)
+
+
+def test_inputs_are_not_mutated(g, tiny, ball):
+    guide, light = guidance(g, tiny, ball)
+    stage1 = guide.controls[0].previous_controlnet  # None: stripped; the originals stay as they were
+    positive, negative = conds()
+    control = g.SDSControl(tiny["control_net"], "light")
+    sheet = torch.rand(4, 64, 64, 3)
+    pos, neg = g.apply_controlnet(positive, negative, control, sheet, 0.8, (0.1, 0.9))
+    before = (pos[0][1]["control"].cond_hint_original.clone(), pos[0][1]["control"].strength)
+    guide = g.ComfyGuidance(tiny["model"], pos, neg, tiny["vae"], 50.0, control)
+    guide.predict_noise(
+        torch.randn(1, 4, 8, 8), 0.1, torch.randn(1, 4, 8, 8), torch.rand(1, 64, 64, 3), 0.3, None
+    )
+    after = pos[0][1]["control"]
+    assert stage1 is None and after.strength == before[1] and after.timestep_percent_range == (0.1, 0.9)
+    torch.testing.assert_close(after.cond_hint_original, before[0])
+    assert "control" not in positive[0][1]  # apply_controlnet copied the dicts
