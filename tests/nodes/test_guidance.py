@@ -133,19 +133,21 @@ def test_unsupported_models_and_vaes_are_named(g, tiny):
 
 
 def test_model_patches_are_honoured(g, tiny):
-    """RescaleCFG (what the official code uses at 0.7) changes the guided prediction."""
-    import comfy_extras.nodes_model_advanced as advanced
-
+    """A model's sampler CFG patch (what RescaleCFG installs) is used: one that halves the scale makes
+    CFG 50 equal plain CFG 25."""
     positive, negative = conds()
-    rescaled = advanced.RescaleCFG().patch(tiny["model"], 0.7)[0]
+    halved = tiny["model"].clone()
+    halved.set_model_sampler_cfg_function(
+        lambda a: a["uncond"] + 0.5 * a["cond_scale"] * (a["cond"] - a["uncond"])
+    )
     gen = torch.Generator().manual_seed(3)
     latents, noise = torch.randn(1, 4, 8, 8, generator=gen), torch.randn(1, 4, 8, 8, generator=gen)
-    plain = g.ComfyGuidance(tiny["model"], positive, negative, tiny["vae"], 50.0)
-    patched = g.ComfyGuidance(rescaled, positive, negative, tiny["vae"], 50.0)
-    eps_plain = plain.predict_noise(latents, 0.1, noise, None, 1.0, None)
-    eps_rescaled = patched.predict_noise(latents, 0.1, noise, None, 1.0, None)
-    assert torch.isfinite(eps_rescaled).all()
-    assert (eps_plain - eps_rescaled).abs().max() > 1e-3
+    patched = g.ComfyGuidance(halved, positive, negative, tiny["vae"], 50.0)
+    plain_25 = g.ComfyGuidance(tiny["model"], positive, negative, tiny["vae"], 25.0)
+    plain_50 = g.ComfyGuidance(tiny["model"], positive, negative, tiny["vae"], 50.0)
+    eps_patched = patched.predict_noise(latents, 0.1, noise, None, 1.0, None)
+    torch.testing.assert_close(eps_patched, plain_25.predict_noise(latents, 0.1, noise, None, 1.0, None))
+    assert (eps_patched - plain_50.predict_noise(latents, 0.1, noise, None, 1.0, None)).abs().max() > 1e-3
 
 
 def test_seeded_sds_run_is_deterministic_on_cpu(g, tiny, ball):
