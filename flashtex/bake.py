@@ -142,6 +142,43 @@ def bake_field(
     )
 
 
+def maps_from_mesh(mesh: Mesh, max_resolution: int = 4096) -> BakedMesh:
+    """The mesh file's own textures as a :class:`BakedMesh` (to relight or re-export a result).
+
+    The maps are resampled (bilinear) to one square size, the base colour's larger side (at most
+    ``max_resolution``). Without a metallic-roughness texture, roughness is 0.5 and metallic 0;
+    without a normal texture the surface is flat.
+
+    Raises:
+        ValueError: the mesh has no UVs or no base-colour texture (a point-colour or plain mesh).
+    """
+    if mesh.v_uv is None or mesh.texture is None:
+        raise ValueError(
+            f"{mesh.name!r} has no UV-mapped base-colour texture; load a textured GLB/glTF/OBJ "
+            "(e.g. a GLB written by ExportGLB), or texture it first"
+        )
+    res = min(max(mesh.texture.shape[:2]), max_resolution)
+
+    def square(x: np.ndarray) -> np.ndarray:
+        t = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32)).permute(2, 0, 1)[None]
+        if t.shape[-2:] != (res, res):
+            t = F.interpolate(t, size=(res, res), mode="bilinear", align_corners=False, antialias=True)
+        return t[0].permute(1, 2, 0).numpy()
+
+    albedo = square(mesh.texture).clip(0.0, 1.0)
+    if mesh.roughness_metallic is not None:
+        rm = square(mesh.roughness_metallic).clip(0.0, 1.0)
+    else:
+        rm = np.concatenate([np.full((res, res, 1), 0.5), np.zeros((res, res, 1))], -1).astype(np.float32)
+    if mesh.normal_map is not None:
+        normal = square(mesh.normal_map)
+        normal /= np.maximum(np.linalg.norm(normal, axis=-1, keepdims=True), 1e-6)
+    else:
+        normal = np.broadcast_to(np.array([0.0, 0.0, 1.0], np.float32), (res, res, 3)).copy()
+    coverage = np.ones((res, res), bool)
+    return BakedMesh(mesh, TextureMaps(albedo, rm[..., :1], rm[..., 1:], normal, coverage))
+
+
 def surface_points(v_pos: np.ndarray, t_idx: np.ndarray, face: np.ndarray, bary: np.ndarray) -> np.ndarray:
     """Interpolate positions: (N,) faces and (N, 3) barycentrics -> (N, 3) float32 points."""
     check_shape("bary", bary, (face.shape[0], 3))

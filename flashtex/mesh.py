@@ -46,6 +46,10 @@ class Mesh:
         v_color: (V, 3) float32 linear vertex colours in [0, 1] from the file, or None.
         texture: (H, W, 3) float32 linear base-colour texture from the file (indexed by
             ``v_uv``), or None.
+        roughness_metallic: (H', W', 2) float32 roughness and metallic in [0, 1] from the file's
+            glTF metallic-roughness texture (channels G and B, times the material's factors), or
+            None; normal_map: (H'', W'', 3) float32 unit tangent-space normals from its normal
+            texture (OpenGL, green up), or None. Both only with ``texture``.
     """
 
     v_pos: np.ndarray
@@ -55,6 +59,8 @@ class Mesh:
     name: str = "mesh"
     v_color: np.ndarray | None = None
     texture: np.ndarray | None = None
+    roughness_metallic: np.ndarray | None = None
+    normal_map: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         check_shape("v_pos", self.v_pos, ("V", 3))
@@ -82,7 +88,16 @@ class Mesh:
         file's texture belongs to the old UVs and is dropped.
         """
         color = self.v_color[vmapping] if self.v_color is not None and vmapping is not None else None
-        return replace(self, v_pos=v_pos, t_pos_idx=t_pos_idx, v_uv=v_uv, v_color=color, texture=None)
+        return replace(
+            self,
+            v_pos=v_pos,
+            t_pos_idx=t_pos_idx,
+            v_uv=v_uv,
+            v_color=color,
+            texture=None,
+            roughness_metallic=None,
+            normal_map=None,
+        )
 
 
 def up_axis_rotation(up_axis: str) -> np.ndarray:
@@ -240,14 +255,17 @@ def load_mesh(
     v_pos = v_pos[keep]
     v_uv = v_uv[keep] if v_uv is not None else None
     v_color = v_color[keep].astype(np.float32) if v_color is not None else None
-    # The texture of a single-part mesh (the common case) is kept to initialise a texture field.
-    texture = next(iter(textures.values())) if keep_uv and len(textures) == 1 and len(parts) == 1 else None
+    # The textures of a single-part mesh (the common case) are kept: to initialise a texture field,
+    # or to relight / re-export an existing result.
+    single = keep_uv and len(textures) == 1 and len(parts) == 1
+    texture = next(iter(textures.values())) if single else None
+    rm, normal_map = _part_pbr_maps(parts[0]) if single else (None, None)
     t_pos_idx = _drop_degenerate(v_pos, t_pos_idx)
     if len(t_pos_idx) == 0:
         raise MeshError(f"{os.path.basename(path)!r} has only zero-area triangles")
     v_norm, to_world = normalize_mesh(v_pos, up_axis)
     name = os.path.splitext(os.path.basename(path))[0]
-    return Mesh(v_norm, t_pos_idx, v_uv, to_world, name, v_color, texture)
+    return Mesh(v_norm, t_pos_idx, v_uv, to_world, name, v_color, texture, rm, normal_map)
 
 
 def _part_uv(g) -> np.ndarray | None:
@@ -287,6 +305,30 @@ def _part_texture(g) -> np.ndarray | None:
     except (AttributeError, OSError, ValueError):
         return None
     return _srgb8_to_linear(rgb).astype(np.float32)
+
+
+def _rgb(image) -> np.ndarray | None:
+    try:
+        return np.asarray(image.convert("RGB"), dtype=np.float64) / 255.0
+    except (AttributeError, OSError, ValueError):
+        return None
+
+
+def _part_pbr_maps(g) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """A glTF part's (H, W, 2) roughness-metallic and (H, W, 3) unit normal maps, or None each."""
+    material = getattr(g.visual, "material", None)
+    rm = normal = None
+    mr_image = getattr(material, "metallicRoughnessTexture", None)
+    if mr_image is not None and (mr := _rgb(mr_image)) is not None:
+        rough = getattr(material, "roughnessFactor", None)
+        metal = getattr(material, "metallicFactor", None)
+        rough, metal = (1.0 if rough is None else rough), (1.0 if metal is None else metal)  # glTF defaults
+        rm = np.stack([mr[..., 1] * rough, mr[..., 2] * metal], -1).clip(0.0, 1.0).astype(np.float32)
+    n_image = getattr(material, "normalTexture", None)
+    if n_image is not None and (n := _rgb(n_image)) is not None:
+        n = 2.0 * n - 1.0
+        normal = (n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-6)).astype(np.float32)
+    return rm, normal
 
 
 def weld_indices(

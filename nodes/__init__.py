@@ -8,6 +8,7 @@ from .hashgrid_texture import HashGridTexture
 from .light_condition import RenderLightCondition
 from .light_controlnet import LightControlNetApply
 from .load_mesh import LoadMesh
+from .mesh_material import MeshMaterial
 from .procedural_texture import ProceduralTexture
 from .sds_optimize import SDSOptimize
 from .turntable import RenderTurntable
@@ -15,6 +16,7 @@ from .views import Views
 
 NODES = [
     LoadMesh,
+    MeshMaterial,
     EnvironmentLightNode,
     Views,
     RenderLightCondition,

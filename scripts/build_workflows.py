@@ -182,15 +182,12 @@ RELIGHT_NOTE = """## FlashTex relight preview
 
 Turn the light around a mesh you **already textured** and save the frames as an animated WebP. No model files are needed.
 
-**Load:**
-
-1. **FlashTex LoadMesh**: click *upload* (the file goes to `input/3d/`) or pick a textured GLB / glTF / OBJ from the list, e.g. a GLB that **FlashTex ExportGLB** wrote to `output/flashtex/` (copy it into `input/3d/`). The mesh needs a base-colour texture or vertex colours.
+1. **FlashTex LoadMesh**: click *upload* (the file goes to `input/3d/`) or pick a textured GLB / glTF from the list, e.g. a GLB that **FlashTex ExportGLB** wrote to `output/flashtex/` (copy it into `input/3d/`).
 2. Optional: an `.hdr` / `.exr` lat-long environment in `input/` for **FlashTex EnvironmentLight** (or keep the built-in studio).
 
-**What happens:** HashGridTexture fits its albedo to the mesh's own colours (`init_steps`; roughness and metallic are not read from the file), RenderTurntable renders `frames` images with the light turning (`orbit = light`), SaveAnimatedWEBP writes `output/flashtex/relight_preview_*.webp`.
+**What happens:** **FlashTex MeshMaterial** takes the file's own base-colour, metallic-roughness and normal textures (missing ones: roughness 0.5, metallic 0, flat), RenderTurntable renders `frames` images with the light turning (`orbit = light`), SaveAnimatedWEBP writes `output/flashtex/relight_preview_*.webp`.
 
-Highlights should move over a still texture: if shading stays put, light is baked into the albedo.
-"""
+Highlights should move over a still texture: if shading stays put, light is baked into the albedo."""
 
 WORKFLOWS = {
     "flashtex_relightable": (
@@ -233,11 +230,11 @@ WORKFLOWS = {
     "flashtex_relight_preview": (
         {
             "1": ("FlashTexLoadMesh", {"mesh_file": "3d/textured_mesh.glb"}, None),
-            "2": ("FlashTexHashGridTexture", {"init_mesh": ["1", 0], "init_steps": 200}, None),
+            "2": ("FlashTexMeshMaterial", {"mesh": ["1", 0]}, None),
             "3": ("FlashTexEnvironmentLight", {}, None),
             "4": (
                 "FlashTexRenderTurntable",
-                {"mesh": ["1", 0], "texture": ["2", 0], "light": ["3", 0], "orbit": "light"},
+                {"baked": ["2", 0], "light": ["3", 0], "orbit": "light"},
                 None,
             ),
             "5": (

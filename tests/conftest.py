@@ -19,6 +19,7 @@ PACK_NODES = (
     "FlashTexHashGridTexture",
     "FlashTexSDSOptimize",
     "FlashTexLightControlNetApply",
+    "FlashTexMeshMaterial",
 )
 
 

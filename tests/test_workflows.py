@@ -267,10 +267,11 @@ def test_api_check_reports_planted_defects(defect, object_info):
 
 
 def _plant_ui(ui: dict, defect: str) -> None:
-    grid = _ui_node(ui, "FlashTexHashGridTexture")
     if defect == "no control value":
+        grid = _ui_node(ui, "FlashTexHashGridTexture")
         grid["widgets_values"].remove("fixed")  # a seed widget without its control_after_generate
     elif defect == "bad control value":
+        grid = _ui_node(ui, "FlashTexHashGridTexture")
         grid["widgets_values"][grid["widgets_values"].index("fixed")] = 0
     elif defect == "unknown node":
         _ui_node(ui, "FlashTexLoadMesh")["type"] = "NoSuchNodeXYZ"
@@ -289,7 +290,7 @@ UI_DEFECTS = {
     "bad control value": "control_after_generate value after 'seed'",
     "unknown node": "unknown node type",
     "link type": "link type 'IMAGE' but the output is FLASHTEX_MESH",
-    "dangling link": "node 5 input 0 has link None, not 5",
+    "dangling link": "node 5 input 0 has link None, not 4",
     "combo": "'sideways' is not one of",
     "file": "a file the artist must provide",
 }
@@ -297,7 +298,9 @@ UI_DEFECTS = {
 
 @pytest.mark.parametrize("defect", sorted(UI_DEFECTS))
 def test_ui_check_reports_planted_defects(defect, object_info):
-    ui = load(WORKFLOWS / REFERENCE)
+    # The seed-control defects need a node with a seed widget: the reference-images graph has one.
+    seeded = defect in ("no control value", "bad control value")
+    ui = load(WORKFLOWS / ("flashtex_reference_images.json" if seeded else REFERENCE))
     assert not check_ui_workflow(ui, object_info, artist_files=True)
     _plant_ui(ui, defect)
     problems = check_ui_workflow(ui, object_info, artist_files=defect != "file")

@@ -103,3 +103,28 @@ def test_uv_round_trip_through_existing_uvs(tmp_path):
 def test_srgb_round_trip():
     x = np.linspace(0, 1, 101)
     np.testing.assert_allclose(srgb_to_linear(linear_to_srgb(x)), x, atol=1e-9)
+
+
+def test_a_written_glb_loads_back_with_all_its_maps(exported):
+    """load_mesh keeps the PBR textures of a GLB and maps_from_mesh returns them: what ExportGLB
+    wrote comes back within 8-bit quantisation (relight or re-export an existing result)."""
+    from flashtex.bake import maps_from_mesh
+
+    _, baked, path = exported
+    back = maps_from_mesh(load_mesh(path)).maps
+    src = baked.maps
+    assert back.resolution == src.resolution
+    np.testing.assert_allclose(linear_to_srgb(back.albedo), linear_to_srgb(src.albedo), atol=1.5 / 255)
+    np.testing.assert_allclose(back.roughness, src.roughness, atol=1.0 / 255)
+    np.testing.assert_allclose(back.metallic, src.metallic, atol=1.0 / 255)
+    assert np.abs(back.normal - src.normal).max() < 0.02
+    assert np.unique(back.metallic.round(2)).size > 1  # the checker's two metals, not a constant
+
+
+def test_maps_from_a_mesh_without_texture_is_a_clear_error():
+    from flashtex.bake import maps_from_mesh
+    from flashtex.mesh import Mesh
+
+    plain = Mesh(np.eye(3, dtype=np.float32), np.array([[0, 1, 2]]), name="tri")
+    with pytest.raises(ValueError, match="'tri' has no UV-mapped base-colour texture"):
+        maps_from_mesh(plain)
