@@ -269,16 +269,27 @@ class ComfyClient:
         body = self._json("GET", f"/history/{urllib.parse.quote(prompt_id)}")
         return body.get(prompt_id) if isinstance(body, dict) else None
 
+    def pending(self, prompt_id: str) -> bool:
+        """Whether the prompt still waits in the server's queue (``GET /queue``), not yet running."""
+        body = self._json("GET", "/queue", timeout=min(self.request_timeout, 10.0))
+        items = body.get("queue_pending", []) if isinstance(body, dict) else []
+        return any(isinstance(item, list) and len(item) > 1 and item[1] == prompt_id for item in items)
+
     def wait(self, prompt_id: str, timeout: float = 3600.0, poll: float = 0.5) -> dict:
         """Poll ``/history`` until the prompt finishes; returns its history entry.
 
+        ``timeout`` counts from when the prompt starts running: time spent waiting behind other
+        prompts in the server's queue does not count.
+
         Raises:
             ExecutionFailed: the prompt ended with ``execution_error`` / ``execution_interrupted``.
-            PromptTimeout: not finished after ``timeout`` seconds (the prompt is left alone).
+            PromptTimeout: not finished ``timeout`` seconds after it started (the prompt is left alone).
             ServerUnreachable: the server went away.
         """
-        deadline = time.monotonic() + timeout
+        deadline = None
         while True:
+            if deadline is None and not self.pending(prompt_id):
+                deadline = time.monotonic() + timeout
             entry = self.history(prompt_id)
             status = (entry or {}).get("status") or {}
             if entry and status.get("status_str") == "success" and status.get("completed", True):
@@ -292,9 +303,10 @@ class ComfyClient:
                     and m[0] in ("execution_error", "execution_interrupted")
                 ]
                 raise ExecutionFailed(prompt_id, errors[-1] if errors else {"message": json.dumps(status)})
-            if time.monotonic() >= deadline:
+            if deadline is not None and time.monotonic() >= deadline:
                 raise PromptTimeout(f"prompt {prompt_id} on {self.url} did not finish in {timeout:.0f} s")
-            time.sleep(max(0.0, min(poll, deadline - time.monotonic())))
+            left = poll if deadline is None else deadline - time.monotonic()
+            time.sleep(max(0.0, min(poll, left)))
 
     def download(
         self, filename: str, subfolder: str = "", type: str = "output", dest: str | os.PathLike = "."

@@ -269,3 +269,48 @@ def test_texture_explains_a_missing_server_workflow_or_prompt_target(files, tmp_
     (tmp_path / "untitled.json").write_text(json.dumps(untitled))
     assert main(["texture", mesh, "a chair", "-o", out, "--workflow", str(tmp_path / "untitled.json")]) == 2
     assert 'title "Positive prompt"' in capsys.readouterr().err
+
+
+def test_timeout_counts_from_when_the_prompt_runs(comfy, tmp_path):
+    """A prompt waiting behind a long one is not timed out for the wait (ComfyClient.wait)."""
+    from flashtex.comfy_client import ComfyClient
+
+    trimesh.creation.icosphere(subdivisions=2).export(tmp_path / "ball.obj")
+    name = comfy.upload(tmp_path / "ball.obj")
+    views = node(
+        "FlashTexRenderLightCondition", mesh=["1", 0], mode="light", tile_size=64, grid_rows=2, supersample=1
+    )
+    long = {
+        "1": load_mesh(name),
+        "2": views,
+        "3": node("FlashTexGridSplit", image=["2", 0], rows=2, cols=2),
+        "4": hash_grid(seed=2),
+        "5": node(
+            "FlashTexSDSOptimize",
+            mesh=["1", 0],
+            texture=["4", 0],
+            reference_views=["3", 0],
+            iterations=5000,
+            resolution=64,
+            lr=0.01,
+            lambda_recon=1000.0,
+            lambda_reg=10.0,
+            jitter_deg=1.0,
+            seed=0,
+        ),
+        "6": node("PreviewAny", source=["5", 0]),
+    }
+    quick = {"1": load_mesh(name), "2": node("PreviewAny", source=["1", 1])}
+    client = ComfyClient(comfy.url)
+    first = client.queue(long, "timeout-test")
+    second = client.queue(quick, "timeout-test")
+    stop = threading.Timer(8.0, comfy.interrupt)  # the long prompt holds the queue for ~8 s
+    stop.start()
+    try:
+        t = time.monotonic()
+        entry = client.wait(second, timeout=4.0, poll=0.2)
+        assert time.monotonic() - t > 6.0 and entry["status"]["status_str"] == "success"
+    finally:
+        stop.cancel()
+        comfy.interrupt()
+    assert client.history(first)["status"]["status_str"] == "error"  # interrupted
