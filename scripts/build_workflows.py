@@ -16,8 +16,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import tempfile
-import urllib.request
 from collections import defaultdict
 from pathlib import Path
 
@@ -26,6 +24,7 @@ sys.path[:0] = [str(REPO / "tests")]
 
 sys.path.insert(0, str(REPO))
 
+from comfy_server import object_info_of  # noqa: E402
 from workflow_check import extra_sockets, node_inputs, output_types, widget_slots  # noqa: E402
 
 from flashtex.model_files import MODEL_FILES  # noqa: E402
@@ -402,25 +401,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--server", help="a running ComfyUI with this pack (default: start one)")
     args = ap.parse_args()
-    server = None
-    url = args.server
-    if url is None:
-        from comfy_server import ComfyServer
-
-        server = ComfyServer(Path(tempfile.mkdtemp(prefix="flashtex-workflows-")))
-        server.start()
-        url = server.url
-    try:
-        with urllib.request.urlopen(f"{url}/object_info", timeout=60) as r:
-            object_info = json.load(r)
-        for name, (graph, note) in WORKFLOWS.items():
-            ui, api = build(graph, note, object_info)
-            write(REPO / "workflows" / f"{name}.json", ui)
-            write(REPO / "workflows" / "api" / f"{name}.json", api)
-            print(f"wrote workflows/{name}.json and workflows/api/{name}.json")
-    finally:
-        if server is not None:
-            server.stop()
+    object_info = object_info_of(args.server)
+    for name, (graph, note) in WORKFLOWS.items():
+        ui, api = build(graph, note, object_info)
+        write(REPO / "workflows" / f"{name}.json", ui)
+        write(REPO / "workflows" / "api" / f"{name}.json", api)
+        print(f"wrote workflows/{name}.json and workflows/api/{name}.json")
 
 
 if __name__ == "__main__":

@@ -12,8 +12,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import tempfile
-import urllib.request
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -104,19 +102,9 @@ def main() -> None:
     ap.add_argument("--server", help="a running ComfyUI with this pack (default: start one)")
     args = ap.parse_args()
     sys.path.insert(0, str(REPO / "tests"))
-    server, url = None, args.server
-    if url is None:
-        from comfy_server import ComfyServer
+    from comfy_server import object_info_of
 
-        server = ComfyServer(Path(tempfile.mkdtemp(prefix="flashtex-nodes-")))
-        server.start()
-        url = server.url
-    try:
-        with urllib.request.urlopen(f"{url}/object_info", timeout=60) as r:
-            text = render(json.load(r))
-    finally:
-        if server is not None:
-            server.stop()
+    text = render(object_info_of(args.server))
     readme = README.read_text()
     section(readme)
     head, rest = readme.split(BEGIN, 1)

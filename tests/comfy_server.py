@@ -201,3 +201,20 @@ class ComfyServer:
                 return PromptResult(prompt_id, entry.get("outputs", {}), errors[-1] if errors else status)
             time.sleep(0.2)
         raise TimeoutError(f"prompt {prompt_id} did not finish in {timeout_s:.0f} s")
+
+
+def object_info_of(url: str | None = None) -> dict:
+    """``GET /object_info`` of the server at ``url``, or of a private one started from .venv for
+    the call (what the generator scripts use when no server is given)."""
+    import tempfile
+
+    server = None
+    if url is None:
+        server = ComfyServer(Path(tempfile.mkdtemp(prefix="flashtex-object-info-")))
+        server.start()
+        url = server.url
+    try:
+        return requests.get(f"{url}/object_info", timeout=60).json()
+    finally:
+        if server is not None:
+            server.stop()

@@ -8,7 +8,7 @@ import pytest
 import requests
 import trimesh
 from gltf_check import assert_valid
-from graphs import bake_uv, export_glb, hash_grid, load_mesh
+from graphs import bake_uv, export_glb, hash_grid, load_mesh, sds_optimize
 from meshes import write_painted_box
 
 
@@ -28,23 +28,9 @@ def graph(mesh_file: str, iterations: int, prefix: str) -> dict:
         },
         "3": {"class_type": "FlashTexGridSplit", "inputs": {"image": ["2", 0], "rows": 2, "cols": 2}},
         "4": hash_grid(seed=1),
-        "5": {
-            "class_type": "FlashTexSDSOptimize",
-            "inputs": {
-                "mesh": ["1", 0],
-                "texture": ["4", 0],
-                "reference_views": ["3", 0],
-                "iterations": iterations,
-                "resolution": 64,
-                "lr": 0.01,
-                "lambda_recon": 1000.0,
-                "lambda_reg": 10.0,
-                "jitter_deg": 1.0,
-                "seed": 0,
-                "views": ["2", 1],
-                "light": ["2", 2],
-            },
-        },
+        "5": sds_optimize(
+            ["1", 0], ["4", 0], ["3", 0], iterations=iterations, views=["2", 1], light=["2", 2]
+        ),
         "6": bake_uv(["5", 1], ["5", 0]),
         "7": export_glb(["6", 0], prefix),
     }
