@@ -21,8 +21,8 @@ class BakeUV(io.ComfyNode):
             description="Unwrap the mesh with xatlas when it has no usable UVs, evaluate the texture at "
             "every texel's surface point, and fill the gutters between UV islands.",
             inputs=[
-                MESH.Input("mesh"),
-                TEXTURE.Input("texture"),
+                MESH.Input("mesh", tooltip="The mesh_with_uv output of SDSOptimize (or LoadMesh)."),
+                TEXTURE.Input("texture", tooltip="The trained texture (or a ProceduralTexture)."),
                 io.Int.Input(
                     "resolution",
                     default=2048,

@@ -40,7 +40,14 @@ class EnvironmentLightNode(io.ComfyNode):
                     step=1.0,
                     tooltip="Turn the environment about the up axis.",
                 ),
-                io.Float.Input("intensity", default=1.0, min=0.0, max=100.0, step=0.05),
+                io.Float.Input(
+                    "intensity",
+                    tooltip="Multiplies the light's brightness (exposure of the environment).",
+                    default=1.0,
+                    min=0.0,
+                    max=100.0,
+                    step=0.05,
+                ),
             ],
             outputs=[LIGHT.Output("light", display_name="light")],
         )

@@ -25,7 +25,7 @@ class ExportGLB(io.ComfyNode):
             "mesh's original units and orientation. Outputs the path for Preview3D and the maps as images.",
             is_output_node=True,
             inputs=[
-                BAKED.Input("baked"),
+                BAKED.Input("baked", tooltip="From BakeUV or MeshMaterial."),
                 io.String.Input(
                     "filename_prefix",
                     default="flashtex/mesh",

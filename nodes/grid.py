@@ -17,9 +17,11 @@ class GridSplit(io.ComfyNode):
             category=CATEGORY,
             description="Cut each image into rows x cols tiles, row-major (2x2: front, back, left, right).",
             inputs=[
-                io.Image.Input("image"),
-                io.Int.Input("rows", default=2, min=1, max=8),
-                io.Int.Input("cols", default=2, min=1, max=8),
+                io.Image.Input(
+                    "image", tooltip="A multi-view sheet (e.g. the 2x2 reference sheet from VAEDecode)."
+                ),
+                io.Int.Input("rows", tooltip="Rows of the sheet.", default=2, min=1, max=8),
+                io.Int.Input("cols", tooltip="Columns of the sheet.", default=2, min=1, max=8),
             ],
             outputs=[io.Image.Output("views", display_name="views")],
         )
@@ -39,9 +41,9 @@ class GridCombine(io.ComfyNode):
             category=CATEGORY,
             description="Tile a batch of rows x cols views back into one sheet per group.",
             inputs=[
-                io.Image.Input("views"),
-                io.Int.Input("rows", default=2, min=1, max=8),
-                io.Int.Input("cols", default=2, min=1, max=8),
+                io.Image.Input("views", tooltip="A batch of views, row-major."),
+                io.Int.Input("rows", tooltip="Rows of the sheet to make.", default=2, min=1, max=8),
+                io.Int.Input("cols", tooltip="Columns of the sheet to make.", default=2, min=1, max=8),
             ],
             outputs=[io.Image.Output("image", display_name="image")],
         )

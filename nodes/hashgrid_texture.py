@@ -23,8 +23,20 @@ class HashGridTexture(io.ComfyNode):
             description="A multi-resolution hash grid + small MLP mapping surface points to albedo, "
             "metallic, roughness and bump; SDSOptimize trains a copy of it. Defaults are FlashTex's.",
             inputs=[
-                io.Int.Input("levels", default=D.levels, min=1, max=32),
-                io.Int.Input("features_per_level", default=D.features_per_level, min=1, max=8),
+                io.Int.Input(
+                    "levels",
+                    tooltip="Resolution levels of the hash grid (FlashTex: 16).",
+                    default=D.levels,
+                    min=1,
+                    max=32,
+                ),
+                io.Int.Input(
+                    "features_per_level",
+                    tooltip="Features stored per level and table entry (FlashTex: 2).",
+                    default=D.features_per_level,
+                    min=1,
+                    max=8,
+                ),
                 io.Int.Input(
                     "log2_table_size",
                     default=D.log2_table_size,
@@ -32,10 +44,30 @@ class HashGridTexture(io.ComfyNode):
                     max=24,
                     tooltip="Hash table entries per level = 2^this (memory: 2^this x levels x 8 B).",
                 ),
-                io.Int.Input("base_resolution", default=D.base_resolution, min=2, max=4096),
-                io.Float.Input("per_level_scale", default=D.per_level_scale, min=1.0, max=4.0, step=0.001),
+                io.Int.Input(
+                    "base_resolution",
+                    tooltip="Grid resolution of the coarsest level (FlashTex: 16).",
+                    default=D.base_resolution,
+                    min=2,
+                    max=4096,
+                ),
+                io.Float.Input(
+                    "per_level_scale",
+                    tooltip="Resolution factor between levels (FlashTex: 1.447, up to ~4096).",
+                    default=D.per_level_scale,
+                    min=1.0,
+                    max=4.0,
+                    step=0.001,
+                ),
                 io.Int.Input("hidden", default=D.hidden, min=8, max=1024, tooltip="MLP hidden units."),
-                io.Int.Input("seed", default=0, min=0, max=2**31 - 1, control_after_generate=True),
+                io.Int.Input(
+                    "seed",
+                    tooltip="Seeds the initial weights: the same seed gives the same texture field.",
+                    default=0,
+                    min=0,
+                    max=2**31 - 1,
+                    control_after_generate=True,
+                ),
                 MESH.Input(
                     "init_mesh",
                     optional=True,

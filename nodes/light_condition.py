@@ -23,7 +23,7 @@ class RenderLightCondition(io.ComfyNode):
             description="Render each view with three preset materials (rough, half-metal, smooth metal) "
             "into R, G, B: the image LightControlNet expects. depth/normal modes feed stock ControlNets.",
             inputs=[
-                MESH.Input("mesh"),
+                MESH.Input("mesh", tooltip="From LoadMesh."),
                 io.Combo.Input(
                     "mode",
                     options=list(CONDITION_MODES),
@@ -31,8 +31,21 @@ class RenderLightCondition(io.ComfyNode):
                     tooltip="light: LightControlNet; depth: SD1.5 depth ControlNet (near bright); "
                     "normal: camera-space normals (red right, green up).",
                 ),
-                io.Int.Input("tile_size", default=512, min=64, max=2048, step=64),
-                io.Int.Input("grid_rows", default=2, min=1, max=8),
+                io.Int.Input(
+                    "tile_size",
+                    tooltip="Pixels per view (FlashTex: 512, a 1024x1024 sheet).",
+                    default=512,
+                    min=64,
+                    max=2048,
+                    step=64,
+                ),
+                io.Int.Input(
+                    "grid_rows",
+                    tooltip="Rows of the sheet; the views fill it row by row (4 views, 2 rows: a 2x2 sheet).",
+                    default=2,
+                    min=1,
+                    max=8,
+                ),
                 io.Int.Input(
                     "supersample",
                     default=1,

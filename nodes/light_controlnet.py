@@ -23,9 +23,12 @@ class LightControlNetApply(io.ComfyNode):
             "RenderLightCondition sheet to positive and negative conditioning, as Apply ControlNet does. "
             "The sds_control output lets SDSOptimize render a new conditioning image for every view.",
             inputs=[
-                io.Conditioning.Input("positive"),
-                io.Conditioning.Input("negative"),
-                io.ControlNet.Input("control_net"),
+                io.Conditioning.Input("positive", tooltip="The prompt's conditioning (CLIPTextEncode)."),
+                io.Conditioning.Input("negative", tooltip="The negative prompt's conditioning."),
+                io.ControlNet.Input(
+                    "control_net",
+                    tooltip="From Load ControlNet Model: LightControlNet (diffusers layout) or a depth one.",
+                ),
                 io.Image.Input("image", tooltip="The conditioning sheet from RenderLightCondition."),
                 io.Combo.Input(
                     "mode",
@@ -34,9 +37,30 @@ class LightControlNetApply(io.ComfyNode):
                     tooltip="What the image shows (the RenderLightCondition mode): SDSOptimize renders the "
                     "same kind per view. light: LightControlNet (relightable); depth: depth ControlNet.",
                 ),
-                io.Float.Input("strength", default=1.0, min=0.0, max=10.0, step=0.01),
-                io.Float.Input("start_percent", default=0.0, min=0.0, max=1.0, step=0.001),
-                io.Float.Input("end_percent", default=1.0, min=0.0, max=1.0, step=0.001),
+                io.Float.Input(
+                    "strength",
+                    tooltip="Stage-1 ControlNet strength (FlashTex: 1.0; depth variant 0.8).",
+                    default=1.0,
+                    min=0.0,
+                    max=10.0,
+                    step=0.01,
+                ),
+                io.Float.Input(
+                    "start_percent",
+                    tooltip="Fraction of the sampling steps at which the ControlNet starts acting.",
+                    default=0.0,
+                    min=0.0,
+                    max=1.0,
+                    step=0.001,
+                ),
+                io.Float.Input(
+                    "end_percent",
+                    tooltip="Fraction of the sampling steps at which it stops.",
+                    default=1.0,
+                    min=0.0,
+                    max=1.0,
+                    step=0.001,
+                ),
                 io.Vae.Input("vae", optional=True, tooltip="Only for ControlNets that need one."),
             ],
             outputs=[

@@ -20,7 +20,12 @@ class ProceduralTexture(io.ComfyNode):
             description="A closed-form material (colour from position, a 3D checker, stripes): "
             "checks a UV bake and export before a trained texture exists.",
             inputs=[
-                io.Combo.Input("pattern", options=list(PATTERNS), default="position"),
+                io.Combo.Input(
+                    "pattern",
+                    tooltip="position: colour from the surface position; checker or stripes: test patterns.",
+                    options=list(PATTERNS),
+                    default="position",
+                ),
                 io.Float.Input(
                     "frequency",
                     default=4.0,
@@ -29,8 +34,17 @@ class ProceduralTexture(io.ComfyNode):
                     step=0.01,
                     tooltip="Cells or bands per unit length (the mesh spans [-1, 1]).",
                 ),
-                io.Float.Input("roughness", default=0.5, min=0.0, max=1.0, step=0.01),
-                io.Float.Input("metallic", default=0.0, min=0.0, max=1.0, step=0.01),
+                io.Float.Input(
+                    "roughness",
+                    tooltip="GGX roughness of the pattern, 0 mirror to 1 matte.",
+                    default=0.5,
+                    min=0.0,
+                    max=1.0,
+                    step=0.01,
+                ),
+                io.Float.Input(
+                    "metallic", tooltip="0 dielectric, 1 metal.", default=0.0, min=0.0, max=1.0, step=0.01
+                ),
                 io.Float.Input(
                     "bump",
                     default=0.0,

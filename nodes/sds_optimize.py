@@ -177,16 +177,63 @@ class SDSOptimize(io.ComfyNode):
             "alternate with score distillation at random views under a randomly turned light. The mesh "
             "output carries the UVs the bump was trained on: wire it into BakeUV.",
             inputs=[
-                MESH.Input("mesh"),
-                TEXTURE.Input("texture"),
+                MESH.Input("mesh", tooltip="From LoadMesh."),
+                TEXTURE.Input(
+                    "texture", tooltip="From HashGridTexture (a copy is trained; the input is unchanged)."
+                ),
                 io.Image.Input("reference_views", tooltip="One image per view (GridSplit a 2x2 sheet)."),
-                io.Int.Input("iterations", default=D.iterations, min=1, max=10000),
-                io.Int.Input("resolution", default=D.resolution, min=64, max=2048, step=64),
-                io.Float.Input("lr", default=D.lr, min=1e-5, max=1.0, step=0.001),
-                io.Float.Input("lambda_recon", default=D.lambda_recon, min=0.0, max=1e5),
-                io.Float.Input("lambda_reg", default=D.lambda_reg, min=0.0, max=1e5),
-                io.Float.Input("jitter_deg", default=D.jitter_deg, min=0.0, max=10.0, step=0.1),
-                io.Int.Input("seed", default=0, min=0, max=2**31 - 1),
+                io.Int.Input(
+                    "iterations",
+                    tooltip="Optimisation steps (paper: 400).",
+                    default=D.iterations,
+                    min=1,
+                    max=10000,
+                ),
+                io.Int.Input(
+                    "resolution",
+                    tooltip="Render size per view during optimisation (paper: 512).",
+                    default=D.resolution,
+                    min=64,
+                    max=2048,
+                    step=64,
+                ),
+                io.Float.Input(
+                    "lr",
+                    tooltip="Adam learning rate (paper: 0.01).",
+                    default=D.lr,
+                    min=1e-5,
+                    max=1.0,
+                    step=0.001,
+                ),
+                io.Float.Input(
+                    "lambda_recon",
+                    tooltip="Weight of the reference-view loss (paper: 1000).",
+                    default=D.lambda_recon,
+                    min=0.0,
+                    max=1e5,
+                ),
+                io.Float.Input(
+                    "lambda_reg",
+                    tooltip="Weight of the albedo smoothness regulariser (paper: 10).",
+                    default=D.lambda_reg,
+                    min=0.0,
+                    max=1e5,
+                ),
+                io.Float.Input(
+                    "jitter_deg",
+                    tooltip="Random camera jitter at the reference views, degrees (absorbs misalignment).",
+                    default=D.jitter_deg,
+                    min=0.0,
+                    max=10.0,
+                    step=0.1,
+                ),
+                io.Int.Input(
+                    "seed",
+                    tooltip="Seeds views, light turns and noise: the same seed gives the same result on CPU.",
+                    default=0,
+                    min=0,
+                    max=2**31 - 1,
+                ),
                 VIEWS.Input(
                     "views", optional=True, tooltip="The reference views' cameras (default: FlashTex's 4)."
                 ),

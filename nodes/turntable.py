@@ -22,14 +22,32 @@ class RenderTurntable(io.ComfyNode):
             description="Relight preview: frames of the textured mesh as the light (or camera) turns; save "
             "them with SaveAnimatedWEBP. Highlights should move over a still texture: no baked-in light.",
             inputs=[
-                io.Combo.Input("orbit", options=list(ORBITS), default="light"),
-                io.Int.Input("frames", default=24, min=1, max=360),
-                io.Int.Input("size", default=512, min=64, max=2048, step=64),
-                io.Float.Input("elevation_deg", default=15.0, min=-89.0, max=89.0),
-                io.Float.Input("exposure", default=1.0, min=0.01, max=100.0, step=0.05),
+                io.Combo.Input(
+                    "orbit",
+                    tooltip="light: turn the environment (reveals baked-in light); camera: orbit; both.",
+                    options=list(ORBITS),
+                    default="light",
+                ),
+                io.Int.Input("frames", tooltip="Images over one full turn.", default=24, min=1, max=360),
+                io.Int.Input(
+                    "size", tooltip="Square frame size in pixels.", default=512, min=64, max=2048, step=64
+                ),
+                io.Float.Input(
+                    "elevation_deg", tooltip="Camera elevation, degrees.", default=15.0, min=-89.0, max=89.0
+                ),
+                io.Float.Input(
+                    "exposure",
+                    tooltip="Brightness multiplier before the sRGB transfer.",
+                    default=1.0,
+                    min=0.01,
+                    max=100.0,
+                    step=0.05,
+                ),
                 BAKED.Input("baked", optional=True, tooltip="A BakeUV result (uses its UV maps)."),
                 MESH.Input("mesh", optional=True, tooltip="With texture: the mesh the texture lives on."),
-                TEXTURE.Input("texture", optional=True),
+                TEXTURE.Input(
+                    "texture", tooltip="A texture field (with mesh), instead of baked.", optional=True
+                ),
                 LIGHT.Input("light", optional=True, tooltip="Default: the built-in studio environment."),
             ],
             outputs=[io.Image.Output("images", display_name="images")],

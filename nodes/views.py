@@ -29,8 +29,16 @@ class Views(io.ComfyNode):
             description="Cameras on a sphere looking at the mesh. Azimuth 0 = front (+Z), 90 = right (+X); "
             "elevation > 0 looks from above. Defaults are FlashTex's four reference views.",
             inputs=[
-                io.String.Input("azimuths_deg", default="0, 180, -75, 75"),
-                io.String.Input("elevations_deg", default="0, 0, 15, 15"),
+                io.String.Input(
+                    "azimuths_deg",
+                    tooltip="Comma-separated camera azimuths in degrees: 0 = front (+Z), 90 = right (+X).",
+                    default="0, 180, -75, 75",
+                ),
+                io.String.Input(
+                    "elevations_deg",
+                    tooltip="Comma-separated elevations in degrees, one per azimuth; > 0 looks from above.",
+                    default="0, 0, 15, 15",
+                ),
                 io.Float.Input(
                     "distance",
                     default=5.0,
@@ -39,7 +47,14 @@ class Views(io.ComfyNode):
                     step=0.1,
                     tooltip="From the centre; the mesh fits in a box of half-size 1.",
                 ),
-                io.Float.Input("fov_deg", default=30.0, min=1.0, max=120.0, step=0.5),
+                io.Float.Input(
+                    "fov_deg",
+                    tooltip="Vertical field of view of every camera, degrees (FlashTex: 30).",
+                    default=30.0,
+                    min=1.0,
+                    max=120.0,
+                    step=0.5,
+                ),
             ],
             outputs=[VIEWS.Output("views", display_name="views")],
         )

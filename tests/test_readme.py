@@ -46,3 +46,19 @@ def test_cli_commands_in_the_readme_exist():
             main([command, "--help"])
         except SystemExit as exc:  # argparse exits 0 after printing help
             assert exc.code == 0, f"python -m flashtex {command} --help failed"
+
+
+def test_every_pack_node_has_a_description_and_every_input_a_tooltip(comfy):
+    """What ComfyUI shows on hover: a node description and a tooltip on each input."""
+    missing = []
+    for name, info in comfy.object_info().items():
+        if not name.startswith("FlashTex"):
+            continue
+        if not info.get("description"):
+            missing.append(f"{name}: description")
+        for group in ("required", "optional"):
+            for inp, spec in info["input"].get(group, {}).items():
+                opts = spec[1] if len(spec) > 1 and isinstance(spec[1], dict) else {}
+                if not opts.get("tooltip"):
+                    missing.append(f"{name}.{inp}")
+    assert not missing, "no tooltip: " + ", ".join(missing)
