@@ -436,6 +436,7 @@ def run_job(
     poll: float = 0.5,
     on_queued: Callable[[str], None] | None = None,
     digest: str | None = None,
+    on_status: Callable[[str], None] | None = None,
 ) -> JobResult:
     """Upload the job's mesh, queue the patched workflow, wait, and download every ExportGLB's GLB
     to the paths ``dest(node_files)`` returns. ComfyError subclasses report what went wrong;
@@ -447,7 +448,7 @@ def run_job(
     if on_queued:
         on_queued(prompt_id)
     try:
-        entry = client.wait(prompt_id, timeout=timeout, poll=poll)
+        entry = client.wait(prompt_id, timeout=timeout, poll=poll, on_status=on_status)
     except (PromptTimeout, KeyboardInterrupt):
         client.cancel(prompt_id)  # do not leave it running on the server
         raise
@@ -860,6 +861,7 @@ def run_texture(
         uuid.uuid4().hex,
         on_queued=lambda pid: log(f"  queued as {pid}; waiting"),
         digest=digest,
+        on_status=lambda line: log(f"  {line}"),
     )
     log(f"done -> {', '.join(map(str, result.files))} ({time.monotonic() - t0:.0f} s)")
     return result.files[0]

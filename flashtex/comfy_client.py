@@ -24,6 +24,7 @@ import urllib.error
 import urllib.parse
 import urllib.request
 import uuid
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -275,11 +276,19 @@ class ComfyClient:
         items = body.get("queue_pending", []) if isinstance(body, dict) else []
         return any(isinstance(item, list) and len(item) > 1 and item[1] == prompt_id for item in items)
 
-    def wait(self, prompt_id: str, timeout: float = 3600.0, poll: float = 0.5) -> dict:
+    def wait(
+        self,
+        prompt_id: str,
+        timeout: float = 3600.0,
+        poll: float = 0.5,
+        on_status: Callable[[str], None] | None = None,
+        status_every: float = 30.0,
+    ) -> dict:
         """Poll ``/history`` until the prompt finishes; returns its history entry.
 
         ``timeout`` counts from when the prompt starts running: time spent waiting behind other
-        prompts in the server's queue does not count.
+        prompts in the server's queue does not count. ``on_status`` gets a line ("queued",
+        "running for 90 s") when the prompt starts and every ``status_every`` seconds after.
 
         Raises:
             ExecutionFailed: the prompt ended with ``execution_error`` / ``execution_interrupted``.
@@ -287,9 +296,21 @@ class ComfyClient:
             ServerUnreachable: the server went away.
         """
         deadline = None
+        t0 = time.monotonic()
+        next_status = t0 + status_every
         while True:
             if deadline is None and not self.pending(prompt_id):
                 deadline = time.monotonic() + timeout
+                started = time.monotonic()
+                if on_status:
+                    on_status(f"running (waited {started - t0:.0f} s in the queue)")
+                next_status = started + status_every
+            if on_status and time.monotonic() >= next_status:
+                if deadline is None:
+                    on_status(f"still queued behind other prompts ({time.monotonic() - t0:.0f} s)")
+                else:
+                    on_status(f"running for {time.monotonic() - started:.0f} s")
+                next_status += status_every
             entry = self.history(prompt_id)
             status = (entry or {}).get("status") or {}
             if entry and status.get("status_str") == "success" and status.get("completed", True):

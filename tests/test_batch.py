@@ -272,7 +272,8 @@ def test_texture_explains_a_missing_server_workflow_or_prompt_target(files, tmp_
 
 
 def test_timeout_counts_from_when_the_prompt_runs(comfy, tmp_path):
-    """A prompt waiting behind a long one is not timed out for the wait (ComfyClient.wait)."""
+    """A prompt waiting behind a long one is not timed out for the wait, and the wait reports where
+    the prompt is (ComfyClient.wait)."""
     from flashtex.comfy_client import ComfyClient
 
     trimesh.creation.icosphere(subdivisions=2).export(tmp_path / "ball.obj")
@@ -308,8 +309,11 @@ def test_timeout_counts_from_when_the_prompt_runs(comfy, tmp_path):
     stop.start()
     try:
         t = time.monotonic()
-        entry = client.wait(second, timeout=4.0, poll=0.2)
+        lines: list[str] = []
+        entry = client.wait(second, timeout=4.0, poll=0.2, on_status=lines.append, status_every=2.0)
         assert time.monotonic() - t > 6.0 and entry["status"]["status_str"] == "success"
+        assert any(line.startswith("still queued behind other prompts") for line in lines), lines
+        assert any(line.startswith("running (waited") for line in lines), lines
     finally:
         stop.cancel()
         comfy.interrupt()
