@@ -13,6 +13,10 @@ medians over ``--steps``:
   field backward, Adam)
 
     .venv/bin/python bench/bench_sds.py [--resolution 512] [--steps 3] [--threads 2]
+    .venv/bin/python bench/bench_sds.py --encoders   # TAESD vs the SD VAE encoder, same batch
+
+``--encoders`` times only the encoder part (forward + backward to the images through the
+adapter's ``encode``) for TAESD and the full SD1.5 VAE encoder (random weights), side by side.
 """
 
 from __future__ import annotations
@@ -65,15 +69,38 @@ class Timed:
         return out
 
 
+def compare_encoders(g, res: int, reps: int) -> None:
+    """Median forward + backward seconds of TAESD and the SD VAE encoder on one 4-view batch."""
+    model = sd_test_models.tiny_unet_patcher()  # only its latent format and sampling are used
+    cond = [[torch.zeros(1, 77, 768), {}]]
+    images = torch.rand(4, res, res, 3, generator=torch.Generator().manual_seed(0))
+    times = {}
+    for name, vae in (("TAESD", sd_test_models.taesd_vae()), ("SD VAE", sd_test_models.sd_vae())):
+        guide = g.ComfyGuidance(model, cond, cond, vae, 50.0)
+        runs = []
+        for _ in range(reps + 1):
+            x = images.clone().requires_grad_(True)
+            t = time.perf_counter()
+            guide.encode(x).square().mean().backward()
+            runs.append(time.perf_counter() - t)
+        times[name] = statistics.median(runs[1:])
+        print(f"{name:7s} encode forward + backward, 4 x {res}^2: {times[name]:.2f} s (median of {reps})")
+    print(f"TAESD is {times['SD VAE'] / times['TAESD']:.1f}x faster than the SD VAE encoder")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--resolution", type=int, default=512)
     ap.add_argument("--steps", type=int, default=3)
     ap.add_argument("--threads", type=int, default=torch.get_num_threads())
+    ap.add_argument("--encoders", action="store_true", help="compare TAESD with the SD VAE encoder only")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     comfy_inproc.add_comfy_to_path()
     g = comfy_inproc.guidance_module()
+    if args.encoders:
+        compare_encoders(g, args.resolution, args.steps)
+        return
 
     t0 = time.perf_counter()
     model = sd_test_models.full_sd15_unet_patcher()

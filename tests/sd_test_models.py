@@ -656,3 +656,26 @@ def save_tiny_controlnet_pth(path: str | Path, seed: int = 0) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     torch.save({k: v.half() for k, v in tiny_controlnet_state_dict(seed).items()}, path)
     return path
+
+
+def sd_vae_state_dict(seed: int = 0) -> dict[str, torch.Tensor]:
+    """Random weights of the SD1.5 VAE (AutoencoderKL, 83.7M parameters, ldm keys), fp32: what a
+    checkpoint's ``first_stage_model.*`` holds, for comparing encoders."""
+    comfy_importable()
+    from comfy.ldm.models.autoencoder import AutoencoderKL
+
+    ddconfig = {
+        "double_z": True, "z_channels": 4, "resolution": 256, "in_channels": 3, "out_ch": 3, "ch": 128,
+        "ch_mult": [1, 2, 4, 4], "num_res_blocks": 2, "attn_resolutions": [], "dropout": 0.0,
+    }  # fmt: skip
+    return _random_tensors(
+        _shapes(lambda: AutoencoderKL(ddconfig=ddconfig, embed_dim=4)), seed, torch.float32
+    )
+
+
+def sd_vae(seed: int = 0) -> comfy.sd.VAE:
+    """:func:`sd_vae_state_dict` as an in-memory ``comfy.sd.VAE``."""
+    comfy_importable()
+    import comfy.sd
+
+    return comfy.sd.VAE(sd=sd_vae_state_dict(seed))
