@@ -298,16 +298,12 @@ def _part_texture(g) -> np.ndarray | None:
     """(H, W, 3) float32 linear base-colour texture of a part, or None."""
     material = getattr(g.visual, "material", None)
     image = getattr(material, "baseColorTexture", None) or getattr(material, "image", None)
-    if image is None:
-        return None
-    try:
-        rgb = np.asarray(image.convert("RGB"))
-    except (AttributeError, OSError, ValueError):
-        return None
-    return _srgb8_to_linear(rgb).astype(np.float32)
+    rgb = None if image is None else _rgb(image)
+    return None if rgb is None else srgb_to_linear(rgb).astype(np.float32)
 
 
 def _rgb(image) -> np.ndarray | None:
+    """(H, W, 3) float64 in [0, 1] of a PIL image (8-bit values / 255), or None if unreadable."""
     try:
         return np.asarray(image.convert("RGB"), dtype=np.float64) / 255.0
     except (AttributeError, OSError, ValueError):
