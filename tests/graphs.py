@@ -68,3 +68,26 @@ def light_controlnet(positive: list, negative: list, control_net: list, image: l
         image=image,
         **{**defaults, **overrides},
     )
+
+
+# Smaller settings for running the example workflows on 2 CPU cores: the runs check the wiring,
+# not the quality.
+FAST_INPUTS: dict[str, dict] = {
+    "FlashTexHashGridTexture": {"levels": 4, "log2_table_size": 12, "hidden": 16, "init_steps": 5},
+    "FlashTexRenderTurntable": {"frames": 2, "size": 64},
+    "FlashTexRenderLightCondition": {"tile_size": 64},
+    "FlashTexBakeUV": {"resolution": 512},
+    "FlashTexSDSOptimize": {"iterations": 3, "resolution": 64, "warmup": 1, "batch_size": 2},
+    "EmptyLatentImage": {"width": 128, "height": 128},
+    "KSampler": {"steps": 2},
+    "SaveAnimatedWEBP": {"method": "fastest"},
+}
+
+
+def speed_up(graph: dict) -> dict:
+    """Apply :data:`FAST_INPUTS` in place to the inputs a workflow sets as values (links stay)."""
+    for n in graph.values():
+        for name, value in FAST_INPUTS.get(n["class_type"], {}).items():
+            if name in n["inputs"] and not isinstance(n["inputs"][name], list):
+                n["inputs"][name] = value
+    return graph

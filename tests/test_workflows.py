@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 import requests
 from comfy_server import PACK_LINK_NAME
+from graphs import speed_up
 from meshes import write_painted_box
 from PIL import Image
 from workflow_check import (
@@ -56,17 +57,6 @@ MODEL_LOADERS = frozenset(
         "UpscaleModelLoader",
     }
 )
-
-# Smaller settings for running on 2 CPU cores: the run checks the wiring, not the quality. Only
-# inputs the workflow sets as values are changed (links stay).
-FAST_INPUTS: dict[str, dict] = {
-    "FlashTexHashGridTexture": {"levels": 4, "log2_table_size": 12, "hidden": 16, "init_steps": 5},
-    "FlashTexRenderTurntable": {"frames": 2, "size": 64},
-    "FlashTexRenderLightCondition": {"tile_size": 64},
-    "FlashTexBakeUV": {"resolution": 512},
-    "FlashTexSDSOptimize": {"iterations": 2, "resolution": 64},
-    "SaveAnimatedWEBP": {"method": "fastest"},
-}
 
 
 def _id(path: Path) -> str:
@@ -202,11 +192,7 @@ def test_api_workflow_runs(path, comfy, object_info, test_files):
         key = (need.class_type, need.input)
         assert key in test_files, f"{path.name}: no test file for {key}; add one to the test_files fixture"
         graph[need.node_id]["inputs"][need.input] = test_files[key]
-    for node in graph.values():
-        for name, value in FAST_INPUTS.get(node["class_type"], {}).items():
-            if name in node["inputs"] and not isinstance(node["inputs"][name], list):
-                node["inputs"][name] = value
-    result = comfy.run(graph, timeout_s=300)
+    result = comfy.run(speed_up(graph), timeout_s=300)
     assert result.ok, f"{path.name}: {result.error_text()}\n{comfy.log_tail(30)}"
     outputs = [
         k

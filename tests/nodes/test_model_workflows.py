@@ -17,18 +17,11 @@ import pytest
 import sd_test_models
 from comfy_server import ComfyServer
 from gltf_check import assert_valid
+from graphs import speed_up
 from meshes import write_painted_box
 
 API_DIR = Path(__file__).resolve().parents[2] / "workflows" / "api"
 MODEL_WORKFLOWS = ("flashtex_relightable.json", "flashtex_depth.json", "flashtex_dreamshaper.json")
-FAST = {
-    "FlashTexRenderLightCondition": {"tile_size": 64},
-    "EmptyLatentImage": {"width": 128, "height": 128},
-    "KSampler": {"steps": 2},
-    "FlashTexHashGridTexture": {"levels": 4, "log2_table_size": 12, "hidden": 16},
-    "FlashTexSDSOptimize": {"iterations": 3, "resolution": 64, "warmup": 1, "batch_size": 2},
-    "FlashTexBakeUV": {"resolution": 512},
-}
 
 
 @pytest.fixture(scope="module")
@@ -55,8 +48,7 @@ def test_model_workflow_runs_to_a_valid_glb(model_server, name):
     for node in graph.values():
         if node["class_type"] == "FlashTexLoadMesh":
             node["inputs"]["mesh_file"] = model_server.mesh_name
-        node["inputs"].update(FAST.get(node["class_type"], {}))
-    result = model_server.run(graph, timeout_s=600)
+    result = model_server.run(speed_up(graph), timeout_s=600)
     assert result.ok, result.error_text() + model_server.log_tail(60)
     export = next(k for k, n in graph.items() if n["class_type"] == "FlashTexExportGLB")
     saved = result.outputs[export]["3d"][0]
