@@ -96,7 +96,6 @@ def main() -> None:
     ap.add_argument("--encoders", action="store_true", help="compare TAESD with the SD VAE encoder only")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    comfy_inproc.add_comfy_to_path()
     g = comfy_inproc.guidance_module()
     if args.encoders:
         compare_encoders(g, args.resolution, args.steps)

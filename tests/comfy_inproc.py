@@ -11,19 +11,14 @@ import sys
 from pathlib import Path
 from types import ModuleType
 
+from sd_test_models import comfy_importable
+
 REPO = Path(__file__).resolve().parents[1]
-
-
-def add_comfy_to_path() -> None:
-    """Make ``import comfy`` work (ComfyUI from .venv/comfyui, made by scripts/setup.sh)."""
-    from sd_test_models import comfy_importable
-
-    comfy_importable()
 
 
 def guidance_module() -> ModuleType:
     """``nodes/_guidance.py`` (ComfyGuidance, SDSControl, apply_controlnet), imported with comfy."""
-    add_comfy_to_path()
+    comfy_importable()
     name = "flashtex_nodes_guidance"
     if name not in sys.modules:
         spec = importlib.util.spec_from_file_location(name, REPO / "nodes" / "_guidance.py")
