@@ -139,3 +139,13 @@ def test_interrupt_during_sds_ends_the_prompt_and_the_next_one_runs(comfy, model
     assert comfy.alive()
     after = comfy.run(graph(ball, "flashtex/sdsafter", iterations=2))
     assert after.ok, after.error_text()
+
+
+def test_light_controlnet_start_after_end_is_a_node_error(comfy, models, ball):
+    g = graph(ball, "flashtex/range")
+    g["9"]["inputs"].update(start_percent=0.8, end_percent=0.2)
+    result = comfy.run(g)
+    assert (
+        "FlashTex LightControlNetApply: start_percent (0.8) is after end_percent (0.2)"
+        in (result.error["exception_message"])
+    )
