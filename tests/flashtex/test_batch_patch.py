@@ -338,3 +338,15 @@ def test_model_check_reports_every_missing_file_with_folder_and_source():
     assert "NoSuchNode, which ComfyUI at http://127.0.0.1:8188 does not have" in text
     assert combo_options(["INT", {"min": 0}]) is None
     assert all(entry.repo and entry.files and entry.folder for entry in MODEL_FILES.values())
+
+
+def test_cli_seed_stays_within_the_nodes_range():
+    import argparse
+
+    from flashtex.batch import MAX_SEED
+    from flashtex.cli import _seed
+
+    assert MAX_SEED == 2**31 - 1 and _seed(str(MAX_SEED)) == MAX_SEED
+    for bad in ("-1", str(MAX_SEED + 1)):
+        with pytest.raises(argparse.ArgumentTypeError, match="0..2147483647"):
+            _seed(bad)

@@ -149,3 +149,13 @@ def test_light_controlnet_start_after_end_is_a_node_error(comfy, models, ball):
         "FlashTex LightControlNetApply: start_percent (0.8) is after end_percent (0.2)"
         in (result.error["exception_message"])
     )
+
+
+def test_controlled_conditioning_without_sds_control_is_a_node_error(comfy, models, ball):
+    g = graph(ball, "flashtex/nocontrol")
+    del g["15"]["inputs"]["sds_control"]
+    result = comfy.run(g)
+    assert (
+        "FlashTex SDSOptimize: the conditioning carries a ControlNet but sds_control is not connected"
+        in (result.error["exception_message"])
+    )
