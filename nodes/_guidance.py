@@ -117,9 +117,7 @@ class ComfyGuidance:
 
     def _check(self) -> None:
         name = type(self.model.model).__name__
-        if isinstance(self.sampling, comfy.model_sampling.CONST) or not isinstance(
-            self.sampling, comfy.model_sampling.EPS
-        ):
+        if not isinstance(self.sampling, comfy.model_sampling.EPS):  # EPS, V_PREDICTION, EDM, X0
             raise ValueError(
                 f"the model ({name}) predicts with {type(self.sampling).__name__} sampling; SDS "
                 "here supports noise (eps) and v-prediction models: SD1.5 and its fine-tunes, SD2.x, SDXL"
