@@ -295,24 +295,32 @@ class ComfyClient:
             PromptTimeout: not finished ``timeout`` seconds after it started (the prompt is left alone).
             ServerUnreachable: the server went away.
         """
-        deadline = None
+        deadline = started_at = None
         t0 = time.monotonic()
         next_status = t0 + status_every
+
+        def started() -> None:
+            nonlocal deadline, started_at, next_status
+            started_at = time.monotonic()
+            deadline = started_at + timeout
+            if on_status:
+                on_status(f"running (waited {started_at - t0:.0f} s in the queue)")
+            next_status = started_at + status_every
+
         while True:
             if deadline is None and not self.pending(prompt_id):
-                deadline = time.monotonic() + timeout
-                started = time.monotonic()
-                if on_status:
-                    on_status(f"running (waited {started - t0:.0f} s in the queue)")
-                next_status = started + status_every
+                started()
             if on_status and time.monotonic() >= next_status:
                 if deadline is None:
                     on_status(f"still queued behind other prompts ({time.monotonic() - t0:.0f} s)")
                 else:
-                    on_status(f"running for {time.monotonic() - started:.0f} s")
+                    on_status(f"running for {time.monotonic() - started_at:.0f} s")
                 next_status += status_every
             entry = self.history(prompt_id)
             status = (entry or {}).get("status") or {}
+            finished = entry and status.get("status_str") in ("success", "error")
+            if finished and deadline is None:
+                started()  # it started and ended between the queue poll and this one
             if entry and status.get("status_str") == "success" and status.get("completed", True):
                 return entry
             if entry and status.get("status_str") == "error":

@@ -3,7 +3,9 @@
 The server comes from ``.venv/comfyui`` (made by ``scripts/setup.sh``); it runs with a temporary
 base directory (models/, input/, output/, custom_nodes/) and this repository linked into its
 custom_nodes. Tests talk to it only through HTTP: ``POST /prompt``, ``GET /history``,
-``GET /object_info``, ``POST /interrupt``, ``POST /upload/image``.
+``GET /object_info``, ``POST /interrupt``, ``POST /upload/image``, and its websocket ``/ws``
+(:class:`Events`), whose ``executing`` / ``progress`` messages let a test wait for a state of the
+server instead of sleeping and hoping it got there.
 """
 
 from __future__ import annotations
@@ -14,12 +16,15 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 import uuid
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import requests
+import websocket
 
 REPO = Path(__file__).resolve().parents[1]
 COMFY_DIR = REPO / ".venv" / "comfyui"
@@ -41,6 +46,91 @@ class PromptResult:
 
     def error_text(self) -> str:
         return json.dumps(self.error) if self.error else ""
+
+
+class Events:
+    """The JSON messages ComfyUI's websocket sends one client id, collected by a reader thread.
+
+    ComfyUI sends a prompt's ``executing``, ``progress`` and ``execution_*`` messages to the
+    client id it was queued with, and ``status`` (queue length) to everyone. Use as a context
+    manager and queue with ``client_id=events.client_id``.
+    """
+
+    def __init__(self, url: str, client_id: str | None = None) -> None:
+        self.client_id = client_id or uuid.uuid4().hex
+        self.messages: list[dict] = []
+        self._cond = threading.Condition()
+        ws_url = url.replace("http://", "ws://", 1) + f"/ws?clientId={self.client_id}"
+        self._ws = websocket.create_connection(ws_url, timeout=30)
+        self._ws.settimeout(None)
+        self._thread = threading.Thread(target=self._read, daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        while True:
+            try:
+                message = self._ws.recv()
+            except (websocket.WebSocketException, OSError):
+                return
+            if not message:  # the connection closed
+                return
+            if isinstance(message, bytes):  # preview images
+                continue
+            with self._cond:
+                self.messages.append(json.loads(message))
+                self._cond.notify_all()
+
+    def wait_for(self, predicate: Callable[[dict], bool], timeout_s: float, what: str = "") -> dict:
+        """The first message (since the connection opened) for which ``predicate(message)`` holds,
+        waiting up to ``timeout_s`` for it; TimeoutError with the last messages otherwise."""
+        deadline = time.monotonic() + timeout_s
+        seen = 0
+        with self._cond:
+            while True:
+                for message in self.messages[seen:]:
+                    if predicate(message):
+                        return message
+                seen = len(self.messages)
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    tail = json.dumps(self.messages[-8:])[:2000]
+                    raise TimeoutError(f"no {what or 'matching'} message in {timeout_s:.0f} s; last: {tail}")
+                self._cond.wait(left)
+
+    def progress(self, prompt_id: str, node: str) -> list[int]:
+        """The ``value`` of every ``progress`` message of that prompt's node so far, in order."""
+        with self._cond:
+            return [
+                m["data"]["value"]
+                for m in self.messages
+                if m.get("type") == "progress"
+                and m["data"].get("prompt_id") == prompt_id
+                and m["data"].get("node") == node
+            ]
+
+    def wait_progress(self, prompt_id: str, node: str, at_least: int, timeout_s: float) -> int:
+        """Wait until that node of that prompt reports progress ``>= at_least``; returns the value."""
+        message = self.wait_for(
+            lambda m: (
+                m.get("type") == "progress"
+                and m["data"].get("prompt_id") == prompt_id
+                and m["data"].get("node") == node
+                and m["data"]["value"] >= at_least
+            ),
+            timeout_s,
+            f"progress >= {at_least} of node {node}",
+        )
+        return message["data"]["value"]
+
+    def close(self) -> None:
+        self._ws.close()
+        self._thread.join(timeout=10)
+
+    def __enter__(self) -> Events:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 def free_port() -> int:
@@ -162,14 +252,48 @@ class ComfyServer:
             )
         return out
 
-    def interrupt(self) -> None:
-        requests.post(self.url + "/interrupt", timeout=10)
+    def interrupt(self, prompt_id: str | None = None) -> None:
+        """``POST /interrupt``: the running prompt, or only ``prompt_id`` if that one is running."""
+        requests.post(self.url + "/interrupt", json={"prompt_id": prompt_id} if prompt_id else {}, timeout=10)
 
-    def queue(self, graph: dict) -> tuple[int, dict]:
+    def events(self, client_id: str | None = None) -> Events:
+        """A websocket listener on this server (see :class:`Events`)."""
+        return Events(self.url, client_id)
+
+    def queue(self, graph: dict, client_id: str | None = None) -> tuple[int, dict]:
         r = requests.post(
-            self.url + "/prompt", json={"prompt": graph, "client_id": uuid.uuid4().hex}, timeout=60
+            self.url + "/prompt",
+            json={"prompt": graph, "client_id": client_id or uuid.uuid4().hex},
+            timeout=60,
         )
         return r.status_code, r.json()
+
+    def interrupt_at(
+        self, graph: dict, node: str, step: int, timeout_s: float = 600.0
+    ) -> tuple[PromptResult, int, int]:
+        """Queue ``graph``, interrupt it once ``node`` has reported progress ``step``, and wait.
+
+        Returns the result, the node's progress when the interrupt was sent and the last
+        progress it reported; their difference is how many steps ran after the interrupt.
+        """
+        with self.events() as events:
+            status, body = self.queue(graph, client_id=events.client_id)
+            if status != 200:
+                raise RuntimeError(f"the graph was refused: {body}")
+            prompt_id = body["prompt_id"]
+            at = events.wait_progress(prompt_id, node, step, timeout_s)
+            self.interrupt(prompt_id)
+            result = self.wait(prompt_id, timeout_s)
+            # The prompt's last message: nothing of it can follow the end of its execution.
+            events.wait_for(
+                lambda m: (
+                    m.get("type") in ("execution_interrupted", "execution_error", "execution_success")
+                    and m["data"].get("prompt_id") == prompt_id
+                ),
+                timeout_s,
+                "end-of-prompt",
+            )
+            return result, at, max(events.progress(prompt_id, node))
 
     def run(self, graph: dict, timeout_s: float = 600.0) -> PromptResult:
         """Queue ``graph`` (API format) and wait for it to finish via /history."""

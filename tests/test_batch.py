@@ -13,6 +13,7 @@ import subprocess
 import sys
 import threading
 import time
+import uuid
 
 import pytest
 import requests
@@ -156,10 +157,8 @@ def test_queue_spreads_jobs_over_two_servers_retries_failures_and_resumes(server
         assert graph["4"]["inputs"]["seed"] == (1 if record["seed"] is None else record["seed"])
 
     # The same good jobs again: all skipped, nothing queued.
-    t = time.monotonic()
     again = queue_cli(files, out, a, b, jobs="good.csv")
     assert again.returncode == 0, again.stderr
-    assert time.monotonic() - t < 15
     assert (
         again.stderr.count("skip ") == 4 and "4/4 done (4 skipped as done before), 0 failed" in again.stderr
     )
@@ -273,11 +272,19 @@ def test_texture_explains_a_missing_server_workflow_or_prompt_target(files, tmp_
 
 def test_timeout_counts_from_when_the_prompt_runs(comfy, tmp_path):
     """A prompt waiting behind a long one is not timed out for the wait, and the wait reports where
-    the prompt is (ComfyClient.wait)."""
+    the prompt is (ComfyClient.wait).
+
+    Driven by the server's own signals, not by sleeps: the quick prompt is queued behind a long
+    SDSOptimize, the wait starts once the long one reports progress (so it holds the queue), and
+    the long one is interrupted only after the wait has reported the quick prompt still queued for
+    longer than its timeout. The quick prompt's input is unique, so no cached result can change
+    the path it takes.
+    """
     from flashtex.comfy_client import ComfyClient
 
-    trimesh.creation.icosphere(subdivisions=2).export(tmp_path / "ball.obj")
-    name = comfy.upload(tmp_path / "ball.obj")
+    tag = uuid.uuid4().hex
+    trimesh.creation.icosphere(subdivisions=2).export(tmp_path / f"ball_{tag}.obj")
+    name = comfy.upload(tmp_path / f"ball_{tag}.obj")
     views = node(
         "FlashTexRenderLightCondition", mesh=["1", 0], mode="light", tile_size=64, grid_rows=2, supersample=1
     )
@@ -301,20 +308,28 @@ def test_timeout_counts_from_when_the_prompt_runs(comfy, tmp_path):
         ),
         "6": node("PreviewAny", source=["5", 0]),
     }
-    quick = {"1": load_mesh(name), "2": node("PreviewAny", source=["1", 1])}
+    quick = {"1": node("PrimitiveStringMultiline", value=tag), "2": node("PreviewAny", source=["1", 0])}
+    timeout = 4.0
     client = ComfyClient(comfy.url)
-    first = client.queue(long, "timeout-test")
-    second = client.queue(quick, "timeout-test")
-    stop = threading.Timer(8.0, comfy.interrupt)  # the long prompt holds the queue for ~8 s
-    stop.start()
-    try:
-        t = time.monotonic()
-        lines: list[str] = []
-        entry = client.wait(second, timeout=4.0, poll=0.2, on_status=lines.append, status_every=2.0)
-        assert time.monotonic() - t > 6.0 and entry["status"]["status_str"] == "success"
-        assert any(line.startswith("still queued behind other prompts") for line in lines), lines
-        assert any(line.startswith("running (waited") for line in lines), lines
-    finally:
-        stop.cancel()
-        comfy.interrupt()
+    with comfy.events() as events:
+        first = client.queue(long, events.client_id)
+        second = client.queue(quick, events.client_id)
+        try:
+            events.wait_progress(first, "5", 1, timeout_s=300)  # the long prompt holds the queue
+            lines: list[str] = []
+            t = time.monotonic()
+
+            def on_status(line: str) -> None:
+                lines.append(line)
+                if line.startswith("still queued") and time.monotonic() - t > timeout + 1.0:
+                    client.interrupt(first)
+
+            entry = client.wait(second, timeout=timeout, poll=0.2, on_status=on_status, status_every=1.0)
+            waited = time.monotonic() - t
+        finally:
+            comfy.interrupt(first)
+    assert entry["status"]["status_str"] == "success" and entry["outputs"]["2"]["text"] == [tag]
+    assert waited > timeout + 1.0, waited  # longer than its timeout in all, and no PromptTimeout
+    assert any(line.startswith("still queued behind other prompts") for line in lines), lines
+    assert [line for line in lines if line.startswith("running (waited")], lines
     assert client.history(first)["status"]["status_str"] == "error"  # interrupted

@@ -2,10 +2,7 @@
 
 from __future__ import annotations
 
-import time
-
 import pytest
-import requests
 import trimesh
 from gltf_check import assert_valid
 from graphs import bake_uv, export_glb, hash_grid, load_mesh, sds_optimize
@@ -58,21 +55,11 @@ def test_wrong_texture_and_reference_count_are_node_errors(comfy, sphere_file):
 
 
 def test_interrupt_stops_the_optimisation_and_the_server_goes_on(comfy, sphere_file):
-    status, body = comfy.queue(graph(sphere_file, 5000, "flashtex/long"))
-    assert status == 200, body
-    prompt_id = body["prompt_id"]
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:  # wait until it is running
-        running = requests.get(f"{comfy.url}/queue", timeout=10).json()["queue_running"]
-        if running and running[0][1] == prompt_id:
-            break
-        time.sleep(0.2)
-    time.sleep(3.0)  # inside SDSOptimize by now (the graph before it takes ~1 s)
-    t = time.monotonic()
-    comfy.interrupt()
-    result = comfy.wait(prompt_id, timeout_s=60)
-    assert time.monotonic() - t < 30  # within an iteration or so, not 5000 of them
-    assert not result.ok
+    # Sent once SDSOptimize (node 5) has reported 3 steps; it must stop within a step or two
+    # (the step under way, and one whose progress message was already in flight), not 5000.
+    result, at, last = comfy.interrupt_at(graph(sphere_file, 5000, "flashtex/long"), "5", 3)
+    assert not result.ok and result.error["node_id"] == "5", result.error
+    assert last - at <= 2, (at, last)
     assert comfy.alive()
     after = comfy.run(graph(sphere_file, 3, "flashtex/after"))
     assert after.ok, after.error_text()

@@ -9,10 +9,7 @@ LoadMesh -> RenderLightCondition -> LightControlNetApply -> KSampler -> VAEDecod
 
 from __future__ import annotations
 
-import time
-
 import pytest
-import requests
 import sd_test_models
 import trimesh
 from gltf_check import assert_valid
@@ -119,23 +116,12 @@ def test_model_without_vae_is_a_node_error(comfy, models, ball):
 
 
 def test_interrupt_during_sds_ends_the_prompt_and_the_next_one_runs(comfy, models, ball):
-    status, body = comfy.queue(graph(ball, "flashtex/sdslong", iterations=5000))
-    assert status == 200, body
-    prompt_id = body["prompt_id"]
-    deadline = time.monotonic() + 300
-    while time.monotonic() < deadline:  # until SDSOptimize has started (it logs its plan)
-        if "FlashTex SDSOptimize: 5000 iterations" in comfy.log_tail(40):
-            break
-        time.sleep(0.2)
-    else:
-        pytest.fail("SDSOptimize never started:\n" + comfy.log_tail(80))
-    assert requests.get(f"{comfy.url}/queue", timeout=10).json()["queue_running"][0][1] == prompt_id
-    time.sleep(5.0)  # past the warm-up step, into SDS steps
-    t = time.monotonic()
-    comfy.interrupt()
-    result = comfy.wait(prompt_id, timeout_s=120)
-    assert time.monotonic() - t < 60
-    assert not result.ok
+    # warmup=1: steps 2 and up alternate SDS and reconstruction. Sent once SDSOptimize (node 15)
+    # has reported step 4, so SDS steps have run; it must stop within a step or two, not 5000.
+    g = graph(ball, "flashtex/sdslong", iterations=5000)
+    result, at, last = comfy.interrupt_at(g, "15", 4)
+    assert not result.ok and result.error["node_id"] == "15", result.error
+    assert last - at <= 2, (at, last)
     assert comfy.alive()
     after = comfy.run(graph(ball, "flashtex/sdsafter", iterations=2))
     assert after.ok, after.error_text()
