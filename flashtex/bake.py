@@ -15,7 +15,7 @@ import torch
 import torch.nn.functional as F
 
 from ._checks import check_choice, check_range, check_shape
-from .field import MATERIAL_CHANNELS, MATERIAL_KEYS, MaterialField, check_material
+from .field import MATERIAL_CHANNELS, MATERIAL_KEYS, MaterialField, check_material, field_on
 from .mesh import Mesh
 from .unwrap import unwrap_uv
 from .uv_raster import rasterize_uv, uv_layout_is_usable
@@ -95,7 +95,9 @@ def bake_field(
         field: a material field (see :mod:`flashtex.field`), evaluated without gradients.
         resolution: R in [512, 4096]; maps are R x R.
         chunk: points per field call.
-        device: where the field runs (default: the device of its parameters, else CPU).
+        device: where the field runs (default: the device of its parameters, else CPU); a
+            module elsewhere is copied there (:func:`flashtex.field.field_on`). The maps are
+            assembled and their gutters filled on the CPU.
         on_step: called as ``on_step(done, total)`` after each chunk (progress, interrupts).
 
     Returns:
@@ -110,12 +112,13 @@ def bake_field(
     if device is None:
         params = list(field.parameters()) if isinstance(field, torch.nn.Module) else []
         device = params[0].device if params else "cpu"
+    field = field_on(field, device)
     raster = rasterize_uv(mesh.v_uv, mesh.t_pos_idx, resolution)
     if len(raster.texel) == 0:
         raise ValueError("the UV layout covers no texel centre at this resolution")
     points = surface_points(mesh.v_pos, mesh.t_pos_idx, raster.face, raster.bary)
     channels = sum(MATERIAL_CHANNELS.values())
-    values = torch.zeros(resolution * resolution, channels)
+    values = torch.zeros(resolution * resolution, channels, device="cpu")  # maps are assembled on the CPU
     total = len(points)
     with torch.no_grad():
         for start in range(0, total, chunk):
@@ -142,12 +145,12 @@ def bake_field(
     )
 
 
-def maps_from_mesh(mesh: Mesh, max_resolution: int = 4096) -> BakedMesh:
+def maps_from_mesh(mesh: Mesh, max_resolution: int = 4096, device: torch.device | str = "cpu") -> BakedMesh:
     """The mesh file's own textures as a :class:`BakedMesh` (to relight or re-export a result).
 
     The maps are resampled (bilinear) to one square size, the base colour's larger side (at most
     ``max_resolution``). Without a metallic-roughness texture, roughness is 0.5 and metallic 0;
-    without a normal texture the surface is flat.
+    without a normal texture the surface is flat. The resampling runs on ``device``.
 
     Raises:
         ValueError: the mesh has no UVs or no base-colour texture (a point-colour or plain mesh).
@@ -160,10 +163,10 @@ def maps_from_mesh(mesh: Mesh, max_resolution: int = 4096) -> BakedMesh:
     res = min(max(mesh.texture.shape[:2]), max_resolution)
 
     def square(x: np.ndarray) -> np.ndarray:
-        t = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32)).permute(2, 0, 1)[None]
+        t = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32)).to(device).permute(2, 0, 1)[None]
         if t.shape[-2:] != (res, res):
             t = F.interpolate(t, size=(res, res), mode="bilinear", align_corners=False, antialias=True)
-        return t[0].permute(1, 2, 0).numpy()
+        return t[0].permute(1, 2, 0).cpu().numpy()
 
     albedo = square(mesh.texture).clip(0.0, 1.0)
     if mesh.roughness_metallic is not None:
@@ -217,8 +220,10 @@ def _dilate(v: torch.Tensor, m: torch.Tensor, rings: int) -> tuple[torch.Tensor,
     # One texel of padding that is never covered nor filled keeps neighbour offsets in bounds.
     vp = F.pad(v * m, (1, 1, 1, 1)).reshape(C, -1)
     mp = F.pad(m, (1, 1, 1, 1)).reshape(-1).clone()
-    inner = F.pad(torch.ones(H, W, dtype=torch.bool), (1, 1, 1, 1)).reshape(-1)
-    offsets = torch.tensor([dy * Wp + dx for dy in (-1, 0, 1) for dx in (-1, 0, 1) if dy or dx])
+    inner = F.pad(torch.ones(H, W, dtype=torch.bool, device=v.device), (1, 1, 1, 1)).reshape(-1)
+    offsets = torch.tensor(
+        [dy * Wp + dx for dy in (-1, 0, 1) for dx in (-1, 0, 1) if dy or dx], device=v.device
+    )
     near = F.max_pool2d(m[None, None].float(), 3, stride=1, padding=1)[0, 0] > 0
     ring = torch.nonzero(F.pad(near & ~m, (1, 1, 1, 1)).reshape(-1)).squeeze(1)
     for _ in range(rings):

@@ -10,12 +10,14 @@ Conventions (used by every renderer in :mod:`flashtex`):
 * Camera space is OpenGL's: x right, y up, the camera looks down -z.
 * Images: ``(H, W)`` with the origin at the top-left, rows going down; pixel (row i, column j)
   has its centre at ``(j + 0.5, i + 0.5)``. The vertical field of view spans the image height.
+* Device: cameras are built where their angles are (the CPU for Python numbers) and moved with
+  :meth:`Cameras.to`; :func:`flashtex.render.surface` moves them to the mesh's device.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import torch
 
@@ -46,6 +48,18 @@ class Cameras:
 
     def __len__(self) -> int:
         return int(self.eye.shape[0])
+
+    @property
+    def device(self) -> torch.device:
+        return self.eye.device
+
+    def to(self, device: torch.device | str | None = None, dtype: torch.dtype | None = None) -> Cameras:
+        """These cameras with every tensor on ``device`` (and of ``dtype``); ``self`` if already so."""
+        device = self.device if device is None else torch.device(device)
+        dtype = self.eye.dtype if dtype is None else dtype
+        if self.eye.device == device and self.eye.dtype == dtype:
+            return self
+        return Cameras(*(getattr(self, f.name).to(device=device, dtype=dtype) for f in fields(Cameras)))
 
     def __getitem__(self, idx) -> Cameras:
         if isinstance(idx, int):
@@ -97,8 +111,8 @@ class Cameras:
             ``t`` along them times ``dot(direction, forward)`` is the depth.
         """
         f = self.focal_px(height)
-        j = torch.arange(width, dtype=torch.float32) + 0.5
-        i = torch.arange(height, dtype=torch.float32) + 0.5
+        j = torch.arange(width, dtype=f.dtype, device=f.device) + 0.5
+        i = torch.arange(height, dtype=f.dtype, device=f.device) + 0.5
         x = (j[None, None, :] - 0.5 * width) / f[:, None, None]
         y = -(i[None, :, None] - 0.5 * height) / f[:, None, None]
         x, y = torch.broadcast_tensors(x, y)
@@ -124,15 +138,15 @@ def look_at(
     target = torch.zeros_like(eye) if target is None else target.expand_as(eye)
     fwd = target - eye
     fwd = fwd / fwd.norm(dim=-1, keepdim=True)
-    up_t = torch.tensor(up, dtype=eye.dtype).expand_as(eye)
+    up_t = eye.new_tensor(up).expand_as(eye)
     right = torch.cross(fwd, up_t, dim=-1)
     degenerate = right.norm(dim=-1, keepdim=True) < 1e-6
     right = torch.where(
-        degenerate, torch.cross(fwd, torch.tensor([0.0, 0.0, -1.0]).expand_as(eye), dim=-1), right
+        degenerate, torch.cross(fwd, eye.new_tensor([0.0, 0.0, -1.0]).expand_as(eye), dim=-1), right
     )
     right = right / right.norm(dim=-1, keepdim=True)
     true_up = torch.cross(right, fwd, dim=-1)
-    m = torch.zeros(eye.shape[0], 4, 4, dtype=eye.dtype)
+    m = eye.new_zeros(eye.shape[0], 4, 4)
     m[:, 0, :3], m[:, 1, :3], m[:, 2, :3] = right, true_up, -fwd
     m[:, :3, 3] = -torch.einsum("nij,nj->ni", m[:, :3, :3], eye)
     m[:, 3, 3] = 1.0
@@ -155,16 +169,31 @@ def orbit_cameras(
         tensor([[0., 0., 5.],
                 [5., 0., 0.]])
     """
-    az = torch.as_tensor(azimuth_deg, dtype=torch.float32).reshape(-1)
-    el = torch.as_tensor(elevation_deg, dtype=torch.float32).reshape(-1)
+    az, el = (_angles_tensor(x) for x in (azimuth_deg, elevation_deg))
     if az.shape != el.shape:
         raise ValueError(f"azimuth_deg and elevation_deg need the same length. Got {len(az)} and {len(el)}")
-    dist = torch.as_tensor(distance, dtype=torch.float32).expand_as(az)
-    fov = torch.as_tensor(fov_deg, dtype=torch.float32).expand_as(az).clone()
+    dist = _angles_tensor(distance, az.device).expand_as(az)
+    fov = _angles_tensor(fov_deg, az.device).expand_as(az).clone()
     if not bool((dist > 0).all()):
         raise ValueError("distance must be > 0")
     if not bool(((fov > 0) & (fov < 180)).all()):
         raise ValueError(f"fov_deg must be in (0, 180). Got {fov.tolist()}")
+    return orbit_tensors(az, el.to(az.device), dist, fov)
+
+
+def _angles_tensor(x, device: torch.device | None = None) -> torch.Tensor:
+    """float32 1D tensor of ``x``: a tensor keeps its device, numbers go to ``device`` (or the CPU)."""
+    if isinstance(x, torch.Tensor):
+        return x.to(dtype=torch.float32).reshape(-1)
+    return torch.as_tensor(x, dtype=torch.float32, device=device or "cpu").reshape(-1)
+
+
+def orbit_tensors(az: torch.Tensor, el: torch.Tensor, dist: torch.Tensor, fov: torch.Tensor) -> Cameras:
+    """:func:`orbit_cameras` from (N,) float tensors of one device, without its range checks.
+
+    For angles the library draws itself: checking them would read values back from the device
+    on every optimisation step. ``dist`` must be > 0 and ``fov`` in (0, 180) degrees.
+    """
     a, e = torch.deg2rad(az), torch.deg2rad(el)
     eye = dist[:, None] * torch.stack(
         [torch.cos(e) * torch.sin(a), torch.sin(e), torch.cos(e) * torch.cos(a)], -1
@@ -196,18 +225,18 @@ def sample_cameras(
     if n < 1:
         raise ValueError(f"n must be >= 1. Got {n}")
     g = torch.Generator().manual_seed(int(seed))
-    u = torch.rand(n, 3, generator=g)
+    u = torch.rand(n, 3, generator=g, device="cpu")
     az = 360.0 * u[:, 0]
-    el = (torch.randn(n, generator=g) * elevation_std_deg).clamp(
+    el = (torch.randn(n, generator=g, device="cpu") * elevation_std_deg).clamp(
         -max_abs_elevation_deg, max_abs_elevation_deg
     )
     dist = distance_range[0] + (distance_range[1] - distance_range[0]) * u[:, 1]
     fov = fov_range_deg[0] + (fov_range_deg[1] - fov_range_deg[0]) * u[:, 2]
-    return orbit_cameras(az, el, dist, fov)
+    return orbit_tensors(az, el, dist, fov)
 
 
-def rotation_y(angle_deg: float) -> torch.Tensor:
-    """(3, 3) rotation about +Y by ``angle_deg`` (counter-clockwise seen from above)."""
+def rotation_y(angle_deg: float, device: torch.device | str = "cpu") -> torch.Tensor:
+    """(3, 3) float32 rotation about +Y by ``angle_deg`` (counter-clockwise seen from above)."""
     a = math.radians(angle_deg)
     c, s = math.cos(a), math.sin(a)
-    return torch.tensor([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    return torch.tensor([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]], device=device)

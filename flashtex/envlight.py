@@ -78,7 +78,7 @@ def latlong_to_dir(
 
     Args:
         height, width: image size (any; environment maps have ``width = 2 height``).
-        device, dtype: of the result.
+        device, dtype: of the result (None: the CPU).
 
     Returns:
         (H, W, 3) unit world directions; ``[0, 0]`` is near +Y, ``[H // 2, W // 2]`` near -Z.
@@ -89,6 +89,7 @@ def latlong_to_dir(
     """
     if height < 1 or width < 1:
         raise ValueError(f"height and width must be >= 1. Got {height} x {width}")
+    device = "cpu" if device is None else device
     v = (torch.arange(height, device=device, dtype=torch.float64) + 0.5) / height
     u = (torch.arange(width, device=device, dtype=torch.float64) + 0.5) / width
     uv = torch.stack(torch.broadcast_tensors(u[None, :], v[:, None]), dim=-1)
@@ -144,6 +145,7 @@ def latlong_solid_angle(
     """
     if height < 1 or width < 1:
         raise ValueError(f"height and width must be >= 1. Got {height} x {width}")
+    device = "cpu" if device is None else device
     edges = torch.arange(height + 1, device=device, dtype=torch.float64) * (math.pi / height)
     band = torch.cos(edges[:-1]) - torch.cos(edges[1:])
     return (band[:, None] * (2.0 * math.pi / width)).expand(height, width).to(dtype).contiguous()
@@ -284,9 +286,11 @@ def orthonormal_frame(n: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return t, bt
 
 
-def hammersley(n: int, dtype: torch.dtype = torch.float64) -> torch.Tensor:
+def hammersley(
+    n: int, dtype: torch.dtype = torch.float64, device: torch.device | str = "cpu"
+) -> torch.Tensor:
     """(n, 2) Hammersley points in [0, 1)^2: ``((i + 0.5) / n, radical inverse of i in base 2)``."""
-    i = torch.arange(n, dtype=torch.int64)
+    i = torch.arange(n, dtype=torch.int64, device=device)
     bits, rev = i.clone(), torch.zeros_like(i)
     for _ in range(32):
         rev = (rev << 1) | (bits & 1)
@@ -588,7 +592,7 @@ def fg_table(size: int = 32) -> torch.Tensor:
 
 @functools.lru_cache(maxsize=4)
 def _fg_table(size: int) -> torch.Tensor:
-    grid = torch.linspace(0.0, 1.0, size, dtype=torch.float64)
+    grid = torch.linspace(0.0, 1.0, size, dtype=torch.float64, device="cpu")
     n_dot_v = grid.clamp(min=1e-3)[:, None, None]  # (size, 1, 1)
     alpha = ggx_alpha(grid.clamp(min=0.02))[None, :, None]  # (1, size, 1)
     v = torch.stack([torch.sqrt(1.0 - n_dot_v**2), torch.zeros_like(n_dot_v), n_dot_v], dim=-1)
@@ -645,7 +649,7 @@ def _blob(
     """(H, W, 1) a von Mises-Fisher blob ``exp(kappa (d.axis - 1))`` (angular radius ~ 1 / sqrt(kappa))
     scaled so that its integral over the sphere is pi on this grid: its contribution to ``diffuse``
     for a normal facing it is then ~1 at any resolution."""
-    a = torch.tensor(axis, dtype=dirs.dtype)
+    a = dirs.new_tensor(axis)
     lobe = torch.exp(kappa * ((dirs * (a / a.norm())).sum(-1) - 1.0))
     return (lobe * (math.pi / (lobe * omega).sum()))[..., None]
 
@@ -658,7 +662,7 @@ def _procedural_grid(height: int) -> tuple[torch.Tensor, torch.Tensor]:
 
 
 def _rgb(r: float, g: float, b: float) -> torch.Tensor:
-    return torch.tensor([r, g, b], dtype=torch.float64)
+    return torch.tensor([r, g, b], dtype=torch.float64, device="cpu")
 
 
 def studio_environment(height: int = 256) -> torch.Tensor:

@@ -13,6 +13,7 @@ space (see :mod:`flashtex.mesh`). The returned dict holds, for N points:
 
 from __future__ import annotations
 
+import copy
 from typing import Protocol
 
 import torch
@@ -36,3 +37,15 @@ def check_material(sample: dict[str, torch.Tensor], num_points: int) -> None:
                 f"material field output {key!r} must have shape ({num_points}, "
                 f"{MATERIAL_CHANNELS[key]}). Got {shape}"
             )
+
+
+def field_on(field: MaterialField, device: torch.device | str) -> MaterialField:
+    """``field`` ready to run on ``device``: a torch module whose parameters are elsewhere is
+    copied there (never moved in place: ComfyUI shares cached outputs between nodes and runs);
+    anything else (an analytic field follows its input's device) is returned as it is."""
+    if not isinstance(field, torch.nn.Module):
+        return field
+    param = next(iter(field.parameters()), None)
+    if param is None or param.device == torch.device(device):
+        return field
+    return copy.deepcopy(field).to(device)

@@ -79,14 +79,13 @@ class HashGridEncoding(nn.Module):
         offsets = [0]
         for s in sizes:
             offsets.append(offsets[-1] + s)
-        self.register_buffer(
-            "resolution", torch.tensor(config.resolutions(), dtype=torch.int64), persistent=False
-        )
-        self.register_buffer("level_size", torch.tensor(sizes, dtype=torch.int64), persistent=False)
-        self.register_buffer("level_offset", torch.tensor(offsets[:-1], dtype=torch.int64), persistent=False)
-        self.register_buffer("dense", torch.tensor(dense), persistent=False)
+        # Plain Python ints: read on every forward, they must not live on the device.
+        self.resolution: list[int] = config.resolutions()
+        self.level_size: list[int] = sizes
+        self.level_offset: list[int] = offsets[:-1]
+        self.dense: list[bool] = dense
         g = torch.Generator().manual_seed(config.seed)
-        init = (torch.rand(offsets[-1], config.features_per_level, generator=g) * 2 - 1) * 1e-4
+        init = (torch.rand(offsets[-1], config.features_per_level, generator=g, device="cpu") * 2 - 1) * 1e-4
         self.table = nn.Parameter(init)
 
     @property
@@ -102,7 +101,7 @@ class HashGridEncoding(nn.Module):
 
     def _level_corners(self, x: torch.Tensor, level: int) -> tuple[torch.Tensor, torch.Tensor]:
         """Table rows (P, 8) int32 and trilinear weights (P, 8) of the 8 corners at one level."""
-        res = int(self.resolution[level])
+        res = self.resolution[level]
         pos = x * res
         # int32 index arithmetic: the hash only needs its low bits, which wrap-around
         # multiplication keeps.
@@ -111,13 +110,13 @@ class HashGridEncoding(nn.Module):
         c = base[..., None] + torch.arange(2, device=x.device, dtype=torch.int32)  # (P, 3, 2)
         # Corners as (P, 2, 2, 2) broadcasts, x slowest.
         cx, cy, cz = c[:, 0, :, None, None], c[:, 1, None, :, None], c[:, 2, None, None, :]
-        if bool(self.dense[level]):
+        if self.dense[level]:
             idx = cx + (res + 1) * (cy + (res + 1) * cz)
         else:
             # Hashed levels have power-of-two tables, so "mod T" is a bit mask.
-            mask = int(self.level_size[level]) - 1
+            mask = self.level_size[level] - 1
             idx = ((cx * _PRIMES[0]) ^ (cy * _PRIMES[1]) ^ (cz * _PRIMES[2])) & mask
-        idx = idx.flatten(1) + int(self.level_offset[level])  # (P, 8)
+        idx = idx.flatten(1) + self.level_offset[level]  # (P, 8)
         wa = torch.stack([1.0 - frac, frac], dim=-1)  # (P, 3, 2)
         w = (wa[:, 0, :, None, None] * wa[:, 1, None, :, None] * wa[:, 2, None, None, :]).flatten(1)
         return idx, w

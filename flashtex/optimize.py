@@ -10,6 +10,11 @@ reconstruction alternate).
 
 Images: references are ComfyUI IMAGE tensors, (N, H, W, 3) float32 display sRGB in [0, 1];
 renders are linear and converted to display sRGB (clamped) before comparison.
+
+Device: the loop runs where the :class:`~flashtex.render.RenderMesh` is; the field is copied
+there, references and cameras are moved there, and the light must be there (``light.to``). Small
+random draws come from one CPU generator (:mod:`flashtex.draws`), and losses stay on the device
+until the run ends, so a step reads nothing back but the rasteriser's chunk sizes.
 """
 
 from __future__ import annotations
@@ -23,7 +28,8 @@ from typing import Protocol
 import torch
 import torch.nn.functional as F
 
-from .cameras import Cameras, orbit_cameras
+from . import draws
+from .cameras import Cameras, orbit_tensors
 from .render import RenderMesh, Surface, surface
 from .sampling import SurfaceSampler
 from .shading import perturb_normal, shade
@@ -43,7 +49,6 @@ class OptimizeConfig:
     lambda_reg: float = 10.0
     reg_offset: float = 0.01
     reg_points: int = 16384
-    warmup: int = 50
     seed: int = 0
     backend: str = "auto"
 
@@ -64,7 +69,8 @@ class StepContext:
     field: torch.nn.Module
     mesh: RenderMesh
     config: OptimizeConfig
-    generator: torch.Generator
+    generator: torch.Generator  # the run's CPU generator (flashtex.draws)
+    schedule: Schedule | None = None
 
 
 class LossTerm(Protocol):
@@ -77,12 +83,18 @@ class LossTerm(Protocol):
 
 @dataclass(frozen=True)
 class Schedule:
-    """Which kinds of term run at a step: ``"recon"`` terms always before ``warmup``; with
-    ``alternate``, ``"sds"`` terms on even steps after warm-up and ``"recon"`` on odd ones;
-    ``"reg"`` terms every step."""
+    """Which kinds of term run at a step, and how far the run is past its warm-up.
+
+    ``"recon"`` terms always run before ``warmup``; with ``alternate``, ``"sds"`` terms run on
+    even steps after warm-up and ``"recon"`` on odd ones; ``"reg"`` terms every step.
+    """
 
     warmup: int = 50
     alternate: bool = False
+
+    def __post_init__(self) -> None:
+        if self.warmup < 0:
+            raise ValueError(f"warmup must be >= 0. Got {self.warmup}")
 
     def active(self, kind: str, step: int) -> bool:
         if kind == "reg":
@@ -90,6 +102,13 @@ class Schedule:
         if not self.alternate or step < self.warmup:
             return kind == "recon"
         return (kind == "sds") == ((step - self.warmup) % 2 == 0)
+
+    def progress(self, step: int, iterations: int) -> float:
+        """Fraction of the steps after warm-up done at ``step``: 0 at the end of the warm-up (or
+        the last step, if the warm-up is longer than the run), 1 at the last step."""
+        start = min(self.warmup, iterations - 1)
+        span = max(iterations - 1 - start, 1)
+        return (step - start) / span
 
 
 def render_field(
@@ -113,13 +132,14 @@ def render_field(
 
 
 def jittered(cameras: Cameras, jitter_deg: float, generator: torch.Generator) -> Cameras:
-    """The same cameras with azimuth and elevation moved by N(0, jitter_deg) each."""
+    """The same cameras with azimuth and elevation moved by N(0, jitter_deg) each, drawn from the
+    CPU ``generator``; made on the CPU (a few numbers: the renderer moves them)."""
     if jitter_deg <= 0:
         return cameras
-    n = len(cameras)
-    noise = torch.randn(n, 2, generator=generator) * jitter_deg
+    cameras = cameras.to("cpu")
+    noise = draws.normal((len(cameras), 2), generator) * jitter_deg
     dist = cameras.eye.norm(dim=-1)
-    return orbit_cameras(
+    return orbit_tensors(
         cameras.azimuth_deg + noise[:, 0], cameras.elevation_deg + noise[:, 1], dist, cameras.fov_deg
     )
 
@@ -138,10 +158,10 @@ class ReconstructionTerm:
     """lambda_recon * (L2 + ssim_weight * (1 - SSIM)) between renders and reference views.
 
     Args:
-        references: (N, H, W, 3) display-sRGB reference views in [0, 1], one per camera; resized
-            to the render resolution if needed.
+        references: (N, H, W, 3) display-sRGB reference views in [0, 1], one per camera, on any
+            device; resized to the render resolution and moved to the mesh's device on first use.
         cameras: the N cameras the references were made from.
-        light: the light they were made under.
+        light: the light they were made under, on the mesh's device.
     """
 
     name = "recon"
@@ -155,20 +175,22 @@ class ReconstructionTerm:
                 "(split a 2x2 sheet into 4 views with GridSplit)"
             )
         self.references = references.float().clamp(0, 1)
-        self.cameras = cameras
+        self.cameras = cameras.to("cpu")
         self.light = light
-        self._resized: dict[int, torch.Tensor] = {}
+        self._resized: dict[tuple[int, torch.device], torch.Tensor] = {}
         self.last_render: torch.Tensor | None = None
 
-    def target(self, res: int) -> torch.Tensor:
-        if res not in self._resized:
-            ref = self.references.permute(0, 3, 1, 2)
+    def target(self, res: int, device: torch.device | str = "cpu") -> torch.Tensor:
+        """(N, res, res, 3) the references at the render size, on ``device`` (cached)."""
+        key = (res, torch.device(device))
+        if key not in self._resized:
+            ref = self.references.to(device).permute(0, 3, 1, 2)
             if ref.shape[-1] != res or ref.shape[-2] != res:
                 ref = F.interpolate(
                     ref, size=(res, res), mode="bilinear", antialias=True, align_corners=False
                 )
-            self._resized[res] = ref.permute(0, 2, 3, 1).contiguous()
-        return self._resized[res]
+            self._resized[key] = ref.permute(0, 2, 3, 1).contiguous()
+        return self._resized[key]
 
     def __call__(self, ctx: StepContext) -> torch.Tensor:
         cfg = ctx.config
@@ -176,9 +198,9 @@ class ReconstructionTerm:
         with torch.no_grad():
             surf = surface(ctx.mesh, cams, cfg.resolution, cfg.resolution, cfg.backend)
         rgb, _ = render_field(ctx.field, surf, self.light)
-        image = torch.zeros(*surf.mask.shape, 3)
+        image = rgb.new_zeros(*surf.mask.shape, 3)
         image = image.masked_scatter(surf.mask[..., None].expand_as(image), linear_to_display(rgb))
-        target = self.target(cfg.resolution)
+        target = self.target(cfg.resolution, image.device)
         l2 = ((image - target) ** 2)[surf.mask].mean()
         loss = l2
         if cfg.ssim_weight > 0:
@@ -201,13 +223,16 @@ class AlbedoSmoothnessTerm:
         if cfg.lambda_reg <= 0:
             return None
         p = self.sampler.points(*self.sampler.sample(cfg.reg_points, ctx.generator))
-        q = p + torch.randn(p.shape, generator=ctx.generator) * cfg.reg_offset
+        q = p + draws.normal(p.shape, ctx.generator, p.device) * cfg.reg_offset
         a, b = ctx.field(torch.cat([p, q]))["albedo"].chunk(2)
         return cfg.lambda_reg * ((a - b) ** 2).sum(-1).mean()
 
 
 @dataclass
 class OptimizeResult:
+    """The trained field (on the device it was trained on), the per-step losses by term name
+    (as Python floats, read back once when the run ended) and the run's wall time."""
+
     field: torch.nn.Module
     losses: list[dict[str, float]] = field(default_factory=list)
     seconds: float = 0.0
@@ -220,56 +245,65 @@ def optimize_field(
     config: OptimizeConfig | None = None,
     schedule: Schedule | None = None,
     kinds: dict[str, str] | None = None,
-    on_step: Callable[[int, int, dict[str, float]], None] | None = None,
+    on_step: Callable[[int, int, dict[str, torch.Tensor]], None] | None = None,
 ) -> OptimizeResult:
-    """Train a copy of ``field_`` (the input is never changed: ComfyUI reuses cached outputs).
+    """Train a copy of ``field_`` on the mesh's device (the input is never changed: ComfyUI
+    reuses cached outputs).
 
     Args:
-        field_: a torch module following the :mod:`flashtex.field` protocol.
-        mesh: the mesh to render.
+        field_: a torch module following the :mod:`flashtex.field` protocol, on any device.
+        mesh: the mesh to render; the run happens on its device.
         terms: loss terms; each has ``name`` and a kind (``kinds[name]``, default = its name:
             ``"recon"``, ``"sds"`` or ``"reg"``) that the ``schedule`` switches.
-        on_step: called after each step with (step + 1, total, losses); an exception it raises
-            (ComfyUI's interrupt) ends the loop and propagates to the caller.
+        schedule: which kinds run when (default: reconstruction and regulariser every step).
+        on_step: called after each step with (step + 1, total, losses), the losses of the terms
+            that ran as 0-dim tensors on the device (reading one waits for the device); an
+            exception it raises (ComfyUI's interrupt) ends the loop and propagates to the caller.
 
     Returns:
         The trained copy and the per-step losses. Deterministic on CPU for a ``config.seed``.
     """
     config = config or OptimizeConfig()
     config.validate()
-    schedule = schedule or Schedule(warmup=config.warmup, alternate=False)
+    schedule = schedule or Schedule()
     kinds = kinds or {}
-    trained = copy.deepcopy(field_)
+    trained = copy.deepcopy(field_).to(mesh.device)
     trained.train()
     for p in trained.parameters():
         p.requires_grad_(True)
     opt = torch.optim.Adam(trained.parameters(), lr=config.lr, betas=(0.9, 0.99), eps=1e-15)
     gen = torch.Generator().manual_seed(config.seed)
-    result = OptimizeResult(trained)
+    records: list[dict[str, torch.Tensor]] = []
     t0 = time.perf_counter()
     # Terms may draw from the global CPU RNG (a guidance adapter's model code): seed it too, and
     # leave the caller's state as it was.
     with torch.random.fork_rng(devices=[]):
         torch.default_generator.manual_seed(config.seed)
         for step in range(config.iterations):
-            ctx = StepContext(step, trained, mesh, config, gen)
+            ctx = StepContext(step, trained, mesh, config, gen, schedule)
             opt.zero_grad(set_to_none=True)
             total = None
-            record: dict[str, float] = {}
+            record: dict[str, torch.Tensor] = {}
             for term in terms:
                 if not schedule.active(kinds.get(term.name, term.name), step):
                     continue
                 value = term(ctx)
                 if value is None:
                     continue
-                record[term.name] = float(value.detach())
+                record[term.name] = value.detach()
                 total = value if total is None else total + value
             if total is not None:
                 total.backward()
                 opt.step()
-            result.losses.append(record)
+            records.append(record)
             if on_step is not None:
                 on_step(step + 1, config.iterations, record)
-    result.seconds = time.perf_counter() - t0
     trained.eval()
-    return result
+    return OptimizeResult(trained, _read_back(records), time.perf_counter() - t0)
+
+
+def _read_back(records: list[dict[str, torch.Tensor]]) -> list[dict[str, float]]:
+    """The per-step loss tensors as floats, with one read-back from the device."""
+    values = [v.float().reshape(()) for r in records for v in r.values()]
+    flat = iter(torch.stack(values).tolist() if values else [])
+    return [{k: next(flat) for k in r} for r in records]

@@ -33,7 +33,7 @@ from __future__ import annotations
 import hashlib
 import threading
 from collections import OrderedDict
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -90,17 +90,21 @@ def rasterize(
     height: int,
     width: int,
     backend: str = "auto",
+    validate: bool = True,
 ) -> Visibility:
     """Find the nearest triangle, its barycentrics and depth at every pixel centre of each view.
 
     Args:
         v_pos: (V, 3) float world vertex positions (float32 is used), finite.
         t_idx: (F, 3) integer vertex indices per triangle, in [0, V). Winding does not matter.
-        cameras: N cameras (:class:`flashtex.cameras.Cameras`).
+        cameras: N cameras (:class:`flashtex.cameras.Cameras`), on any device.
         height, width: image size in pixels, in [1, 16384].
         backend: one of ``"auto"``, ``"nvdiffrast"``, ``"embree"``, ``"torch"``. ``"auto"``
             takes nvdiffrast for CUDA tensors when it imports, else torch (faster than Embree on
             CPU in bench/bench_raster.py).
+        validate: check the mesh (:func:`check_mesh`) first. That reads values back from the
+            device, so a caller that checked the mesh once (:class:`flashtex.render.RenderMesh`)
+            passes False on every later call.
 
     Returns:
         The :class:`Visibility`, its tensors on ``v_pos``'s device. Back faces are kept; the torch
@@ -119,7 +123,8 @@ def rasterize(
         >>> vis.face.shape, int(vis.face[0, 4, 4]), round(float(vis.depth[0, 4, 4]), 3)
         (torch.Size([1, 8, 8]), 0, 5.0)
     """
-    _check_mesh(v_pos, t_idx)
+    if validate:
+        check_mesh(v_pos, t_idx)
     if not isinstance(cameras, Cameras):
         raise TypeError(f"cameras must be a flashtex.cameras.Cameras. Got {type(cameras).__name__}")
     check_range("height", height, 1, MAX_RESOLUTION)
@@ -203,7 +208,12 @@ def downsample(image: torch.Tensor, factor: int) -> torch.Tensor:
 # Checks and dispatch
 
 
-def _check_mesh(v_pos: torch.Tensor, t_idx: torch.Tensor) -> None:
+def check_mesh(v_pos: torch.Tensor, t_idx: torch.Tensor) -> None:
+    """Check ``v_pos`` (V, 3) float, finite, and ``t_idx`` (F, 3) integer indices in [0, V).
+
+    Raises:
+        TypeError: a wrong dtype. ValueError: a wrong shape, NaN/inf, or indices out of range.
+    """
     check_shape("v_pos", v_pos, ("V", 3))
     check_shape("t_idx", t_idx, ("F", 3))
     if not v_pos.is_floating_point():
@@ -211,11 +221,12 @@ def _check_mesh(v_pos: torch.Tensor, t_idx: torch.Tensor) -> None:
     if t_idx.is_floating_point() or t_idx.is_complex() or t_idx.dtype == torch.bool:
         raise TypeError(f"t_idx must be an integer tensor. Got {t_idx.dtype}")
     check_finite("v_pos", v_pos)
-    if t_idx.numel() and (int(t_idx.min()) < 0 or int(t_idx.max()) >= v_pos.shape[0]):
-        raise ValueError(
-            f"t_idx must index the {v_pos.shape[0]} vertices of v_pos. "
-            f"Got indices in [{int(t_idx.min())}, {int(t_idx.max())}]"
-        )
+    if t_idx.numel():
+        lo, hi = torch.stack([t_idx.min(), t_idx.max()]).tolist()  # one read-back
+        if lo < 0 or hi >= v_pos.shape[0]:
+            raise ValueError(
+                f"t_idx must index the {v_pos.shape[0]} vertices of v_pos. Got indices in [{lo}, {hi}]"
+            )
 
 
 def _choose_backend(backend: str, device: torch.device) -> str:
@@ -257,10 +268,6 @@ def _embree_importable() -> bool:
     return True
 
 
-def _cameras_on(cameras: Cameras, device: torch.device, dtype: torch.dtype = torch.float32) -> Cameras:
-    return Cameras(*(getattr(cameras, f.name).to(device=device, dtype=dtype) for f in fields(Cameras)))
-
-
 def _empty_visibility(n: int, height: int, width: int, device: torch.device) -> tuple:
     face = torch.full((n, height, width), -1, dtype=torch.int64, device=device)
     bary = torch.zeros((n, height, width, 3), dtype=torch.float32, device=device)
@@ -282,7 +289,7 @@ def _rasterize_torch(
 ) -> Visibility:
     """Rasterise view by view with plain tensor ops (memory grows with F, not N * F)."""
     device = v_pos.device
-    cams = _cameras_on(cameras, device, torch.float64)
+    cams = cameras.to(device, torch.float64)
     face, bary, depth = _empty_visibility(len(cams), height, width, device)
     if t_idx.shape[0] == 0:
         return Visibility(face, bary, depth)
@@ -532,7 +539,7 @@ def _rasterize_embree(
     v_pos: torch.Tensor, t_idx: torch.Tensor, cameras: Cameras, height: int, width: int
 ) -> Visibility:
     caster = MeshRaycaster.cached(v_pos, t_idx)
-    cams = _cameras_on(cameras, torch.device("cpu"))
+    cams = cameras.to("cpu", torch.float32)
     origins, directions = cams.rays(height, width)
     n = len(cams)
     face, bary, points = caster.intersect(
@@ -571,7 +578,7 @@ def _rasterize_nvdiffrast(
     ctx = _NVDIFFRAST_CONTEXTS.get(device)
     if ctx is None:
         ctx = _NVDIFFRAST_CONTEXTS.setdefault(device, dr.RasterizeCudaContext(device=device))
-    cams = _cameras_on(cameras, device)
+    cams = cameras.to(device, torch.float32)
     n = len(cams)
     homo = torch.cat([v_pos, torch.ones_like(v_pos[:, :1])], dim=1)
     v_cam = torch.einsum("nij,vj->nvi", cams.world_to_cam, homo)  # (N, V, 4)

@@ -3,12 +3,15 @@
 Everything here composes :mod:`flashtex.raster` (visibility), :mod:`flashtex.shading` (split-sum
 PBR) and a material source. Images are ``(N, H, W, 3)`` float32, one per camera, linear, with
 a black background; the camera convention is :mod:`flashtex.cameras`'.
+
+Device: everything runs where the :class:`RenderMesh` is (``RenderMesh.from_mesh(mesh, device)``
+or ``.to(device)``); cameras are moved there, and the light must be there too (``light.to``).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import torch
 import torch.nn.functional as F
@@ -16,7 +19,7 @@ import torch.nn.functional as F
 from ._checks import check_choice
 from .cameras import Cameras
 from .mesh import Mesh, vertex_normals
-from .raster import Visibility, downsample, interpolate, rasterize
+from .raster import Visibility, check_mesh, downsample, interpolate, rasterize
 from .shading import perturb_normal, shade
 from .tangents import vertex_tangents
 
@@ -30,10 +33,18 @@ MAX_RENDER_SIZE = 4096  # pixels per side of one view's render, supersampling in
 class RenderMesh:
     """A mesh as torch tensors for rendering, with smooth normals and (with UVs) tangents.
 
+    The geometry is checked once, when the mesh is made (:func:`flashtex.raster.check_mesh`), so
+    rendering it never reads values back from the device; :meth:`to` moves it without a check.
+
     Attributes:
         v_pos: (V, 3) float32 normalised positions; t_idx: (F, 3) int64.
         v_nrm: (V, 3) float32 unit area-weighted vertex normals.
         v_uv: (V, 2) float32 glTF UVs or None; v_tan: (V, 4) float32 tangents or None.
+        All on one device.
+
+    Raises:
+        TypeError, ValueError: as :func:`flashtex.raster.check_mesh`, or attributes whose shapes
+            or devices do not match the positions.
     """
 
     v_pos: torch.Tensor
@@ -42,20 +53,49 @@ class RenderMesh:
     v_uv: torch.Tensor | None = None
     v_tan: torch.Tensor | None = None
 
+    def __post_init__(self) -> None:
+        check_mesh(self.v_pos, self.t_idx)
+        n = self.v_pos.shape[0]
+        for name, width in (("v_nrm", 3), ("v_uv", 2), ("v_tan", 4)):
+            t = getattr(self, name)
+            if t is None:
+                continue
+            if tuple(t.shape) != (n, width):
+                raise ValueError(f"{name} must have shape ({n}, {width}). Got {tuple(t.shape)}")
+            if t.device != self.v_pos.device:
+                raise ValueError(f"{name} is on {t.device} but v_pos on {self.v_pos.device}")
+
+    @property
+    def device(self) -> torch.device:
+        return self.v_pos.device
+
+    def to(self, device: torch.device | str) -> RenderMesh:
+        """This mesh with its tensors on ``device`` (``self`` when already there); no new check."""
+        device = torch.device(device)
+        if device == self.device:
+            return self
+        out = object.__new__(RenderMesh)
+        for f in fields(RenderMesh):
+            t = getattr(self, f.name)
+            object.__setattr__(out, f.name, None if t is None else t.to(device))
+        return out
+
     @staticmethod
-    def from_mesh(mesh: Mesh) -> RenderMesh:
+    def from_mesh(mesh: Mesh, device: torch.device | str = "cpu") -> RenderMesh:
+        """Tensors of ``mesh`` on ``device``: smooth normals, and tangents when it has UVs."""
         n = vertex_normals(mesh.v_pos, mesh.t_pos_idx)
         uv = tan = None
         if mesh.v_uv is not None:
             uv = torch.from_numpy(mesh.v_uv.astype("float32"))
             tan = torch.from_numpy(vertex_tangents(mesh.v_pos, n, mesh.v_uv, mesh.t_pos_idx))
-        return RenderMesh(
+        cpu = RenderMesh(
             torch.from_numpy(mesh.v_pos.astype("float32")),
             torch.from_numpy(mesh.t_pos_idx.astype("int64")),
             torch.from_numpy(n),
             uv,
             tan,
         )
+        return cpu.to(device)
 
 
 @dataclass(frozen=True)
@@ -76,10 +116,24 @@ class Surface:
     uv: torch.Tensor | None
     tangents: torch.Tensor | None
 
+    def to(self, device: torch.device | str) -> Surface:
+        """This surface with every tensor on ``device``."""
+
+        def move(t):
+            return None if t is None else t.to(device)
+
+        vis = Visibility(*(move(getattr(self.vis, f.name)) for f in fields(Visibility)))
+        return Surface(vis, *(move(getattr(self, f.name)) for f in fields(Surface)[1:]))
+
 
 def surface(mesh: RenderMesh, cameras: Cameras, height: int, width: int, backend: str = "auto") -> Surface:
-    """Rasterise ``mesh`` and interpolate its attributes for every pixel of every camera."""
-    vis = rasterize(mesh.v_pos, mesh.t_idx, cameras, height, width, backend=backend)
+    """Rasterise ``mesh`` and interpolate its attributes for every pixel of every camera.
+
+    Runs on the mesh's device (the cameras are moved there); the mesh was checked when it was
+    made, so nothing is read back from the device here beyond the rasteriser's chunking.
+    """
+    cameras = cameras.to(mesh.device)
+    vis = rasterize(mesh.v_pos, mesh.t_idx, cameras, height, width, backend=backend, validate=False)
     mask = vis.mask()
     points = interpolate(mesh.v_pos, mesh.t_idx, vis)
     normals = F.normalize(interpolate(mesh.v_nrm, mesh.t_idx, vis), dim=-1, eps=1e-12)
@@ -162,14 +216,14 @@ def condition_image(surf: Surface, cameras: Cameras, light, mode: str = "light")
         # Shade only the covered pixels; the background stays black.
         n, v = surf.normals[surf.mask], surf.view_dirs[surf.mask]
         ones = torch.ones_like(n)
-        image = torch.zeros(*surf.mask.shape, 3)
+        image = n.new_zeros(*surf.mask.shape, 3)
         for c, (metallic, roughness) in enumerate(CONDITION_MATERIALS):
             rgb = shade(n, v, ones, ones[:, :1] * metallic, ones[:, :1] * roughness, light)
             image[..., c][surf.mask] = rgb[:, 0]
     elif mode == "depth":
         image = _inverse_depth(surf.vis.depth, surf.mask)[..., None].expand(-1, -1, -1, 3)
     else:
-        r = cameras.world_to_cam[:, None, None, :3, :3]
+        r = cameras.world_to_cam.to(surf.normals.device)[:, None, None, :3, :3]
         n_cam = (r @ surf.normals[..., None])[..., 0]
         image = (0.5 * n_cam + 0.5) * m
     return image.clamp(0.0, 1.0)
@@ -194,7 +248,7 @@ def material_from_field(field: Callable, surf: Surface, chunk: int = 1 << 18) ->
             parts.setdefault(k, []).append(v.float())
     out = {}
     for k, vs in parts.items():
-        flat = torch.zeros(surf.mask.numel(), vs[0].shape[1], dtype=torch.float32)
+        flat = surf.points.new_zeros(surf.mask.numel(), vs[0].shape[1], dtype=torch.float32)
         flat[idx] = torch.cat(vs)
         out[k] = flat.reshape(*surf.mask.shape, -1)
     return out
@@ -205,7 +259,7 @@ def material_from_maps(maps, surf: Surface) -> dict[str, torch.Tensor]:
     if surf.uv is None:
         raise ValueError("the mesh has no UVs, so baked maps cannot be looked up")
     keys = ("albedo", "metallic", "roughness", "normal")
-    stack = torch.cat([torch.from_numpy(getattr(maps, k)) for k in keys], dim=-1)  # (R, R, 8)
+    stack = torch.cat([torch.from_numpy(getattr(maps, k)) for k in keys], dim=-1).to(surf.uv.device)
     grid = surf.uv * 2.0 - 1.0  # grid_sample: -1 = left/top edge, matching glTF UVs (top-left origin)
     n = grid.shape[0]
     tex = stack.permute(2, 0, 1)[None].expand(n, -1, -1, -1)

@@ -10,8 +10,11 @@ from ._checks import check_shape
 class SurfaceSampler:
     """Area-weighted uniform sampling of surface points.
 
+    The draws come from a CPU generator (:mod:`flashtex.draws`); faces and barycentrics are then
+    moved to the mesh's device, where the points are made.
+
     Args:
-        v_pos: (V, 3) float positions; t_idx: (F, 3) int64 triangles.
+        v_pos: (V, 3) float positions; t_idx: (F, 3) int64 triangles, on one device.
 
     Example:
         >>> s = SurfaceSampler(torch.eye(3), torch.tensor([[0, 1, 2]]))
@@ -28,16 +31,18 @@ class SurfaceSampler:
         area = torch.linalg.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0], dim=-1).norm(dim=-1)
         if not float(area.sum()) > 0:
             raise ValueError("the mesh has zero surface area")
-        self.weights = area / area.sum()
+        self.weights = (area / area.sum()).cpu()  # (F,) on the CPU, beside the generator
 
     def sample(self, n: int, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
-        """(n,) int64 faces and (n, 3) float32 barycentrics, uniform over the surface."""
+        """(n,) int64 faces and (n, 3) float32 barycentrics, uniform over the surface, on the
+        mesh's device; ``generator`` is a CPU generator."""
         face = torch.multinomial(self.weights, n, replacement=True, generator=generator)
-        u = torch.rand(n, 2, generator=generator)
+        u = torch.rand(n, 2, generator=generator, device="cpu")
         flip = u.sum(1) > 1
         u[flip] = 1 - u[flip]  # fold the unit square onto the triangle
         bary = torch.stack([1 - u[:, 0] - u[:, 1], u[:, 0], u[:, 1]], dim=1)
-        return face, bary
+        device = self.v_pos.device
+        return face.to(device), bary.to(device)
 
     def points(self, face: torch.Tensor, bary: torch.Tensor) -> torch.Tensor:
         """(n, 3) positions of the sampled points."""

@@ -11,7 +11,9 @@ the gradient clipped elementwise (design.md; the official code's settings).
 The diffusion model stays behind :class:`Guidance`; nothing here knows ComfyUI. Conventions:
 renders are (B, H, W, 3) float32 display sRGB in [0, 1] on a black background (as the
 conditioning images); ``t`` is the fraction of the model's training schedule in (0, 1);
-cameras as in :mod:`flashtex.cameras` (azimuth 0 = front, on +Z).
+cameras as in :mod:`flashtex.cameras` (azimuth 0 = front, on +Z). Renders and conditioning
+images are made on the mesh's device; views, light turns and noise are drawn from the run's CPU
+generator (:mod:`flashtex.draws`) and the noise is moved to the latents' device.
 """
 
 from __future__ import annotations
@@ -23,14 +25,36 @@ from typing import Protocol
 import torch
 import torch.nn.functional as F
 
+from . import draws
 from ._checks import check_choice
 from .cameras import Cameras, canonical_cameras, sample_cameras
-from .optimize import StepContext, render_field
+from .optimize import Schedule, StepContext, render_field
 from .render import CONDITION_MODES, condition_image, surface
 from .turntable import linear_to_display
 
 SHADINGS = ("pbr", "albedo")
 VIEW_NAMES = ("front", "side", "back")
+VIEW_PROMPT = "{prompt}, {view} view"  # the per-view prompt of the official code
+
+
+def view_prompts(prompt: str) -> dict[str, str]:
+    """The text of each view's prompt, by :data:`VIEW_NAMES` ("a chair, front view", ...).
+
+    Example:
+        >>> view_prompts(" a chair ")["back"]
+        'a chair, back view'
+    """
+    return {name: VIEW_PROMPT.format(prompt=prompt.strip(), view=name) for name in VIEW_NAMES}
+
+
+def shading_for(condition_mode: str | None) -> str:
+    """The shading an SDS render needs beside a ControlNet showing ``condition_mode``.
+
+    LightControlNet (``"light"``) and no ControlNet judge the render under light, so it is shaded
+    (``"pbr"``): that is what makes the texture relightable. A depth or normal ControlNet sees
+    only geometry, and renders of plain base colour (``"albedo"``) are the paper's faster variant.
+    """
+    return "pbr" if condition_mode in (None, "light") else "albedo"
 
 
 class Guidance(Protocol):
@@ -87,6 +111,12 @@ class SDSConfig:
     condition_mode: str | None = "light"
     shading: str = "pbr"
     view_prompts: bool = False
+
+    @staticmethod
+    def for_condition(condition_mode: str | None, **settings) -> SDSConfig:
+        """The settings for a ControlNet showing ``condition_mode`` (or None): the shading follows
+        the mode (:func:`shading_for`); ``settings`` are the other fields."""
+        return SDSConfig(condition_mode=condition_mode, shading=shading_for(condition_mode), **settings)
 
     def validate(self) -> None:
         if not 0.0 < self.t_min <= self.t_max < 1.0:
@@ -191,9 +221,10 @@ class SDSTerm:
         self.last_t: float | None = None
 
     def cameras(self, call: int, generator: torch.Generator) -> Cameras:
-        """The views of the ``call``-th SDS step: canonical every ``canonical_every``-th, else random."""
+        """The views of the ``call``-th SDS step: canonical every ``canonical_every``-th, else
+        random (CPU cameras; the renderer moves them)."""
         cfg = self.config
-        seed = int(torch.randint(0, 2**31 - 1, (1,), generator=generator))
+        seed = draws.integer(generator, 2**31 - 1)
         if cfg.canonical_every and call % cfg.canonical_every == cfg.canonical_every - 1:
             return self.canonical
         return sample_cameras(
@@ -205,10 +236,9 @@ class SDSTerm:
         )
 
     def progress(self, ctx: StepContext) -> float:
-        """Fraction of the SDS part of the run done: 0 at the end of warm-up, 1 at the last step."""
-        start = min(ctx.config.warmup, ctx.config.iterations - 1)
-        span = max(ctx.config.iterations - 1 - start, 1)
-        return (ctx.step - start) / span
+        """Fraction of the SDS part of the run done: 0 at the end of warm-up, 1 at the last step
+        (:meth:`flashtex.optimize.Schedule.progress`)."""
+        return (ctx.schedule or Schedule()).progress(ctx.step, ctx.config.iterations)
 
     def render(self, ctx: StepContext, cameras: Cameras, light) -> tuple[torch.Tensor, torch.Tensor | None]:
         """The field at ``cameras`` ((B, H, W, 3) display sRGB, with gradient) and the condition."""
@@ -222,7 +252,7 @@ class SDSTerm:
             rgb, _ = render_field(ctx.field, surf, light)
         else:
             rgb = ctx.field(surf.points[surf.mask])["albedo"]
-        image = torch.zeros(*surf.mask.shape, 3)
+        image = rgb.new_zeros(*surf.mask.shape, 3)
         image = image.masked_scatter(surf.mask[..., None].expand_as(image), linear_to_display(rgb))
         return image, condition
 
@@ -232,13 +262,13 @@ class SDSTerm:
             return None
         call, self.calls = self.calls, self.calls + 1
         cameras = self.cameras(call, ctx.generator)
-        light = self.light.rotated(360.0 * float(torch.rand(1, generator=ctx.generator)))
+        light = self.light.rotated(draws.uniform(ctx.generator, 0.0, 360.0))
         image, condition = self.render(ctx, cameras, light)
         latents = self.guidance.encode(image)
         progress = self.progress(ctx)
         t = annealed(progress, cfg.t_max, cfg.t_min)
         strength = annealed(progress, cfg.control_strength_start, cfg.control_strength_end)
-        noise = torch.randn(latents.shape, generator=ctx.generator).to(latents.device)
+        noise = draws.normal(latents.shape, ctx.generator, latents.device)
         names = view_names(cameras) if cfg.view_prompts else None
         with torch.no_grad():
             eps = self.guidance.predict_noise(latents.detach(), t, noise, condition, strength, names)

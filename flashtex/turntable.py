@@ -7,6 +7,7 @@ import torch
 from ._checks import check_choice
 from .cameras import orbit_cameras
 from .color import linear_to_srgb_torch
+from .field import field_on
 from .raster import downsample
 from .render import RenderMesh, material_from_field, material_from_maps, shade_surface, surface
 
@@ -38,7 +39,8 @@ def render_turntable(
     """Render ``frames`` views as a full turn of the light, the camera, or both (opposite ways).
 
     Args:
-        mesh: the mesh; with ``maps`` it needs the UVs the maps were baked on.
+        mesh: the mesh; with ``maps`` it needs the UVs the maps were baked on. Frames are
+            rendered on its device (a field module is copied there); ``light`` must be there too.
         light: an environment light with ``rotated(deg)`` (:mod:`flashtex.envlight`).
         field: a material field, or ``maps``: baked :class:`~flashtex.bake.TextureMaps` (one of them).
         orbit: ``"light"`` turns the environment (the object and camera stay: lighting is not baked
@@ -53,8 +55,10 @@ def render_turntable(
         raise ValueError("give exactly one of field (a texture) or maps (a baked result)")
     if frames < 1:
         raise ValueError(f"frames must be >= 1. Got {frames}")
+    if field is not None:
+        field = field_on(field, mesh.device)
     out = []
-    steps = torch.arange(frames, dtype=torch.float32) * (360.0 / frames)
+    steps = torch.arange(frames, dtype=torch.float32, device="cpu") * (360.0 / frames)
     static_surf = None
     for k, step in enumerate(steps.tolist()):
         cam_az = azimuth_deg + (step if orbit in ("camera", "both") else 0.0)

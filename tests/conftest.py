@@ -3,7 +3,18 @@
 from __future__ import annotations
 
 import pytest
+import torch
 from comfy_server import PACK_LINK_NAME, ComfyServer
+
+# The library's render, optimise, SDS and bake tests take ``device``: the CPU always, and CUDA
+# too where the machine has it (kornia's conftest habit).
+DEVICES = ["cpu", *(["cuda"] if torch.cuda.is_available() else [])]
+
+
+@pytest.fixture(params=DEVICES)
+def device(request) -> torch.device:
+    return torch.device(request.param)
+
 
 PACK_NODES = (
     "FlashTexLoadMesh",

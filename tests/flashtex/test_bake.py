@@ -30,10 +30,10 @@ def point_of_texel(mesh: Mesh, texel: int, res: int) -> np.ndarray | None:
     return None
 
 
-def test_baked_texels_match_the_field_at_their_surface_points(torus):
+def test_baked_texels_match_the_field_at_their_surface_points(torus, device):
     res = 512
     field = ProceduralField("position", roughness=0.3, metallic=0.6)
-    maps = bake_field(torus, field, res)
+    maps = bake_field(torus, field, res, device=device)
     assert maps.albedo.shape == (res, res, 3) and maps.roughness.shape == (res, res, 1)
     covered = np.flatnonzero(maps.coverage.reshape(-1))
     assert 0.3 < len(covered) / res**2 < 0.95

@@ -32,27 +32,31 @@ def setup():
     return rm, light, cams, refs
 
 
-def run(setup, iterations=12, seed=0):
+def run(setup, iterations=12, seed=0, device="cpu", field=None):
     rm, light, cams, refs = setup
-    field = HashGridField(HashGridConfig(levels=8, log2_table_size=14, seed=seed))
+    rm, light = rm.to(device), light.to(device)
+    field = field or HashGridField(HashGridConfig(levels=8, log2_table_size=14, seed=seed))
     cfg = OptimizeConfig(iterations=iterations, resolution=64, seed=seed)
     return field, optimize_field(
         field, rm, [ReconstructionTerm(refs, cams, light), AlbedoSmoothnessTerm(rm)], cfg
     )
 
 
-def test_loop_lowers_the_reconstruction_loss_and_leaves_the_input_alone(setup):
-    field, result = run(setup, iterations=25)
+def test_loop_lowers_the_reconstruction_loss_and_leaves_the_input_alone(setup, device):
+    field = HashGridField(HashGridConfig(levels=8, log2_table_size=14, seed=0))
+    before = {k: v.clone() for k, v in field.state_dict().items()}  # taken before the run
+    field, result = run(setup, iterations=25, device=device, field=field)
     recon = [r["recon"] for r in result.losses]
     assert np.mean(recon[-5:]) < 0.5 * np.mean(recon[:3])
-    before = {k: v.clone() for k, v in field.state_dict().items()}
     assert all(torch.equal(before[k], v) for k, v in field.state_dict().items())
-    assert not torch.equal(result.field.encoding.table, field.encoding.table)  # a trained copy
+    assert next(field.parameters()).device.type == "cpu"  # the input stays where it was
+    trained = result.field.encoding.table
+    assert trained.device.type == device.type and not torch.equal(trained.cpu(), field.encoding.table)
 
 
-def test_deterministic_for_a_seed_on_cpu(setup):
-    _, a = run(setup, iterations=4, seed=3)
-    _, b = run(setup, iterations=4, seed=3)
+def test_deterministic_for_a_seed(setup, device):
+    _, a = run(setup, iterations=4, seed=3, device=device)
+    _, b = run(setup, iterations=4, seed=3, device=device)
     assert [r["recon"] for r in a.losses] == [r["recon"] for r in b.losses]
     p = torch.rand(50, 3) * 2 - 1
     assert torch.equal(a.field(p)["albedo"], b.field(p)["albedo"])

@@ -39,8 +39,12 @@ def gradient_p99(img: torch.Tensor, mask: torch.Tensor) -> float:
     return float(np.percentile(np.hypot(gx, gy)[inner], 99))
 
 
-def test_light_condition_channels(sphere, light):
-    img = render_light_condition(RenderMesh.from_mesh(sphere), canonical_cameras(), light, 256, 256)
+def test_light_condition_channels(sphere, light, device):
+    img = render_light_condition(
+        RenderMesh.from_mesh(sphere, device), canonical_cameras(), light.to(device), 256, 256
+    )
+    assert img.device.type == device.type
+    img = img.cpu()
     assert img.shape == (4, 256, 256, 3) and img.dtype == torch.float32
     assert img.min() >= 0 and img.max() <= 1
     mask = img[0].amax(-1) > 0
@@ -49,13 +53,13 @@ def test_light_condition_channels(sphere, light):
     assert b > g > r
 
 
-def test_depth_mode_is_near_bright_and_normal_mode_faces_camera(sphere, light):
-    rm = RenderMesh.from_mesh(sphere)
+def test_depth_mode_is_near_bright_and_normal_mode_faces_camera(sphere, light, device):
+    rm, light = RenderMesh.from_mesh(sphere, device), light.to(device)
     cams = orbit_cameras([0.0], [0.0])
-    depth = render_light_condition(rm, cams, light, 128, 128, mode="depth")[0, ..., 0]
+    depth = render_light_condition(rm, cams, light, 128, 128, mode="depth")[0, ..., 0].cpu()
     assert depth[64, 64] == pytest.approx(1.0, abs=0.02) and depth[0, 0] == 0
     assert 0.2 < depth[64, 64 + 20] < depth[64, 64]
-    normal = render_light_condition(rm, cams, light, 128, 128, mode="normal")[0]
+    normal = render_light_condition(rm, cams, light, 128, 128, mode="normal")[0].cpu()
     torch.testing.assert_close(normal[64, 64], torch.tensor([0.5, 0.5, 1.0]), atol=0.02, rtol=0)
     assert normal[64, 64 + 40, 0] > 0.85 and normal[64 - 40, 64, 1] > 0.85  # right = red, up = green
 
@@ -71,11 +75,11 @@ def test_supersampling_smooths_edges(sphere, light):
     assert partial > 0 and levels(soft) >= levels(hard)
 
 
-def test_baked_maps_render_like_the_field(sphere, light):
+def test_baked_maps_render_like_the_field(sphere, light, device):
     uv_mesh = ensure_uv(sphere, resolution=1024)
     field = ProceduralField("position", roughness=0.4, metallic=0.3)
-    maps = bake_field(uv_mesh, field, 1024)
-    rm = RenderMesh.from_mesh(uv_mesh)
+    maps = bake_field(uv_mesh, field, 1024, device=device)
+    rm, light = RenderMesh.from_mesh(uv_mesh, device), light.to(device)
     surf = surface(rm, orbit_cameras([30.0], [10.0]), 128, 128)
     a = shade_surface(surf, material_from_field(field, surf), light)
     b = shade_surface(surf, material_from_maps(maps, surf), light)

@@ -1,48 +1,22 @@
 """flashtex.sds: schedules, weighting, the SDS loss's gradient and the SDS term on a small mesh.
 
-The diffusion model is stood in for by :class:`PoolGuidance`, a differentiable 8x average-pool
-"encoder" and a noise prediction that depends on the latents, the time and the control image;
-the real ComfyUI adapter is tested in tests/nodes/test_guidance.py.
+The diffusion model is stood in for by :class:`guidance_stand_in.PoolGuidance`.
 """
 
 from __future__ import annotations
 
-import math
-
 import pytest
 import torch
-import torch.nn.functional as F
 import trimesh
+from guidance_stand_in import PoolGuidance
 
 from flashtex.cameras import orbit_cameras
 from flashtex.envlight import EnvironmentLight, studio_environment
 from flashtex.hashgrid import HashGridConfig, HashGridField
 from flashtex.mesh import Mesh
-from flashtex.optimize import OptimizeConfig, StepContext
+from flashtex.optimize import OptimizeConfig, Schedule, StepContext
 from flashtex.render import RenderMesh
 from flashtex.sds import SDSConfig, SDSTerm, annealed, sds_loss, sds_weight, view_names
-
-
-class PoolGuidance:
-    """Latents = 8x average pool of the image (4 channels: RGB and luminance)."""
-
-    def __init__(self) -> None:
-        self.calls: list[dict] = []
-
-    def encode(self, images: torch.Tensor) -> torch.Tensor:
-        x = F.avg_pool2d(images.movedim(-1, 1), 8)
-        return torch.cat([x, x.mean(1, keepdim=True)], 1)
-
-    def alpha_bar(self, t: float) -> float:
-        return math.cos(0.5 * math.pi * t) ** 2
-
-    def predict_noise(self, latents, t, noise, control_image, control_strength, view_names):
-        self.calls.append({"t": t, "strength": control_strength, "names": view_names, "image": control_image})
-        eps = noise + 0.5 * latents - 0.1
-        if control_image is not None:
-            hint = F.avg_pool2d(control_image.movedim(-1, 1), 8)
-            eps = eps + control_strength * torch.cat([hint, hint[:, :1]], 1)
-        return eps
 
 
 @pytest.fixture(scope="module")
@@ -56,9 +30,10 @@ def small_field(seed: int = 0) -> HashGridField:
     return HashGridField(HashGridConfig(levels=4, log2_table_size=10, hidden=16))
 
 
-def context(mesh, field, step=60, iterations=100, seed=0) -> StepContext:
-    config = OptimizeConfig(iterations=iterations, resolution=32, warmup=50)
-    return StepContext(step, field, mesh, config, torch.Generator().manual_seed(seed))
+def context(mesh, field, step=60, iterations=100, seed=0, device="cpu") -> StepContext:
+    mesh, field = mesh.to(device), field.to(device)
+    config = OptimizeConfig(iterations=iterations, resolution=32)
+    return StepContext(step, field, mesh, config, torch.Generator().manual_seed(seed), Schedule(warmup=50))
 
 
 def test_schedules_and_weight():
@@ -94,13 +69,13 @@ def test_config_checks():
         SDSConfig(condition_mode="canny").validate()
 
 
-def test_gradient_reaches_the_field_and_depends_on_the_control_image(ball):
-    light = EnvironmentLight(studio_environment(32))
+def test_gradient_reaches_the_field_and_depends_on_the_control_image(ball, device):
+    light = EnvironmentLight(studio_environment(32)).to(device)
     grads = []
     for mode in ("light", "depth"):
-        field = small_field()
+        field = small_field().to(device)
         term = SDSTerm(PoolGuidance(), light, SDSConfig(condition_mode=mode, batch_size=2, canonical_every=0))
-        loss = term(context(ball, field))
+        loss = term(context(ball, field, device=device))
         loss.backward()
         g = torch.cat([p.grad.flatten() for p in field.parameters() if p.grad is not None])
         assert torch.isfinite(g).all() and g.abs().sum() > 0
@@ -141,10 +116,10 @@ def test_albedo_shading_ignores_the_light(ball):
     torch.testing.assert_close(images[0], images[1])
 
 
-def test_same_seed_same_loss(ball):
-    light = EnvironmentLight(studio_environment(32))
+def test_same_seed_same_loss(ball, device):
+    light = EnvironmentLight(studio_environment(32)).to(device)
     values = []
     for _ in range(2):
         term = SDSTerm(PoolGuidance(), light, SDSConfig(batch_size=2))
-        values.append(float(term(context(ball, small_field(), seed=3)).detach()))
+        values.append(float(term(context(ball, small_field(), seed=3, device=device)).detach()))
     assert values[0] == values[1]

@@ -159,7 +159,7 @@ def test_seeded_sds_run_is_deterministic_on_cpu(g, tiny, ball):
         torch.manual_seed(0)
         field = HashGridField(HashGridConfig(levels=4, log2_table_size=10, hidden=16))
         term = SDSTerm(guide, light, SDSConfig(batch_size=2))
-        config = OptimizeConfig(iterations=3, resolution=64, warmup=0, seed=11)
+        config = OptimizeConfig(iterations=3, resolution=64, seed=11)
         out = optimize_field(field, ball, [term], config, Schedule(warmup=0, alternate=True))
         assert [list(r) for r in out.losses] == [["sds"], [], ["sds"]]  # odd steps: recon (none here)
         results.append(torch.cat([p.detach().flatten() for p in out.field.parameters()]))

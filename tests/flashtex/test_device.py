@@ -1,0 +1,217 @@
+"""Device follows the data: stage 2 makes no tensor on a device of its own choosing, reads
+(almost) nothing back from the device per step, and gives the same run wherever it runs.
+
+Three checks, each able to fail:
+
+* Leak audit: one reconstruction step, one SDS step, one bake and one light-condition render
+  run on CPU inputs inside ``torch.device("meta")``, which makes every tensor created without an
+  explicit device a meta tensor: the first op that meets a real tensor raises. A planted factory
+  call without a device trips the same harness.
+* Host-sync budget: a ``TorchFunctionMode`` counts ``.item/.tolist/.cpu/.numpy`` and tensor
+  ``__bool__/__int__/__float__/__index__`` calls by call site. The per-iteration count (the
+  difference between a 20- and a 10-iteration run, so once-per-run set-up cancels out) may only
+  come from the rasteriser's chunking and the progress preview.
+* ``device`` runs (CPU always, CUDA where present) agree with the CPU run.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections import Counter
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+from guidance_stand_in import PoolGuidance
+from torch.overrides import TorchFunctionMode
+
+import flashtex
+from flashtex.bake import bake_field, ensure_uv
+from flashtex.cameras import canonical_cameras
+from flashtex.demo import reference_views
+from flashtex.envlight import EnvironmentLight, studio_environment
+from flashtex.hashgrid import HashGridConfig, HashGridField
+from flashtex.mesh import Mesh, normalize_mesh
+from flashtex.optimize import (
+    AlbedoSmoothnessTerm,
+    OptimizeConfig,
+    ReconstructionTerm,
+    StepContext,
+)
+from flashtex.procedural import ProceduralField
+from flashtex.render import RenderMesh, render_light_condition
+from flashtex.sds import SDSConfig, SDSTerm
+from flashtex.stage2 import train_texture
+
+RES = 32
+
+
+@pytest.fixture(scope="module")
+def scene():
+    tm = trimesh.creation.torus(1.0, 0.4, major_sections=24, minor_sections=12)
+    v, to_world = normalize_mesh(np.asarray(tm.vertices))
+    mesh = ensure_uv(Mesh(v, np.asarray(tm.faces, dtype=np.int64), None, to_world, "torus"), resolution=512)
+    rm = RenderMesh.from_mesh(mesh)
+    light = EnvironmentLight(studio_environment(32))
+    cams = canonical_cameras()
+    refs = reference_views(rm, ProceduralField("checker", 2.0, roughness=0.4), cams, light, RES)
+    return mesh, rm, light, cams, refs
+
+
+def small_field() -> HashGridField:
+    return HashGridField(HashGridConfig(levels=4, log2_table_size=10, hidden=16, seed=5))
+
+
+def stage2_step(scene, kind: str, field: HashGridField) -> torch.Tensor:
+    """The gradient of one step's loss (reconstruction + regulariser, or SDS) on ``field``."""
+    mesh, rm, light, cams, refs = scene
+    field.zero_grad(set_to_none=True)
+    ctx = StepContext(60, field, rm, OptimizeConfig(resolution=RES), torch.Generator().manual_seed(1))
+    if kind == "recon":
+        terms = [ReconstructionTerm(refs, cams, light), AlbedoSmoothnessTerm(rm)]
+    else:
+        terms = [SDSTerm(PoolGuidance(), light, SDSConfig(batch_size=2, canonical_every=0))]
+    sum(t(ctx) for t in terms).backward()
+    return torch.cat([p.grad.flatten() for p in field.parameters() if p.grad is not None])
+
+
+def bake(scene) -> np.ndarray:
+    return bake_field(scene[0], ProceduralField("checker", 3.0, roughness=0.3), 512).albedo
+
+
+def condition_render(scene) -> torch.Tensor:
+    _, rm, light, cams, _ = scene
+    return render_light_condition(rm, cams[:2], light, RES, RES, supersample=2)
+
+
+WORK = {
+    "reconstruction step": lambda s, f: stage2_step(s, "recon", f),
+    "SDS step": lambda s, f: stage2_step(s, "sds", f),
+    "bake": lambda s, f: bake(s),
+    "light-condition render": lambda s, f: condition_render(s),
+}
+
+
+@pytest.mark.parametrize("name", list(WORK))
+def test_no_tensor_is_made_on_a_device_of_its_own(scene, name):
+    field = small_field()  # an input, made by the caller (as the scene's mesh, light and views)
+    expected = WORK[name](scene, field)  # on the CPU, as usual (also fills the FG-table cache)
+    with torch.device("meta"):  # a tensor made without a device is now a meta tensor
+        got = WORK[name](scene, field)
+    assert isinstance(got, np.ndarray) or got.device.type == "cpu"
+    np.testing.assert_array_equal(np.asarray(got), np.asarray(expected))
+
+
+def test_the_audit_catches_a_tensor_made_without_a_device(scene):
+    def planted(s):
+        return condition_render(s) + torch.zeros(3)  # the defect the audit is there to find
+
+    planted(scene)  # harmless on the CPU...
+    with torch.device("meta"), pytest.raises(RuntimeError, match="meta"):
+        planted(scene)  # ...caught here
+
+
+SYNC_NAMES = {"item", "tolist", "cpu", "numpy", "__bool__", "__int__", "__float__", "__index__"}
+TORCH_DIR = os.path.dirname(torch.__file__)
+OPTIM_DIR = os.path.join(TORCH_DIR, "optim")
+PACK_DIR = os.path.dirname(flashtex.__file__)
+
+
+class HostSyncs(TorchFunctionMode):
+    """Counts reads from tensors into Python by call site (``file.py:function``, the first frame
+    outside torch). On CUDA only reads of CUDA tensors count. On the CPU every read counts (there
+    it cannot tell a read that would wait for a GPU from one that would not), except those of
+    :mod:`flashtex.draws`, which reads CPU-generator draws by design, and those of torch.optim:
+    Adam keeps its step counters on the CPU (unless ``capturable``) on every device."""
+
+    def __init__(self, device: torch.device) -> None:
+        super().__init__()
+        self.device = device
+        self.sites: Counter = Counter()
+
+    def __torch_function__(self, func, types, args=(), kwargs=None):
+        name = getattr(func, "__name__", "")
+        if name in SYNC_NAMES and args and isinstance(args[0], torch.Tensor):
+            if sys._getframe(1).f_code.co_filename.startswith(OPTIM_DIR):
+                return func(*args, **(kwargs or {}))
+            site = self._site()
+            if self.device.type != "cpu":
+                if args[0].device.type == self.device.type:
+                    self.sites[site] += 1
+            elif not site.startswith("flashtex/draws.py"):
+                self.sites[site] += 1
+        return func(*args, **(kwargs or {}))
+
+    @staticmethod
+    def _site() -> str:
+        frame = sys._getframe(2)
+        while frame is not None and frame.f_code.co_filename.startswith(TORCH_DIR):
+            frame = frame.f_back
+        path = frame.f_code.co_filename
+        if path.startswith(PACK_DIR):
+            path = "flashtex/" + os.path.relpath(path, PACK_DIR)
+        else:
+            path = os.path.basename(path)
+        return f"{path}:{frame.f_code.co_name}"
+
+
+def syncs_of_a_run(scene, device: torch.device, iterations: int) -> Counter:
+    mesh, rm, light, cams, refs = scene
+    rm, light = rm.to(device), light.to(device)
+    counter = HostSyncs(device)
+    with counter:
+        train_texture(
+            rm, small_field(), refs, cams, light, OptimizeConfig(iterations=iterations, resolution=RES),
+            warmup=2, guidance=PoolGuidance(), sds=SDSConfig(batch_size=4), device=device,
+            on_step=lambda step, total, preview: None,
+        )  # fmt: skip
+    return counter.sites
+
+
+# Per step: the rasteriser reads its candidate count and chunk bounds once per view (2 x 4 views
+# at every step, reconstruction and SDS alike); the progress preview is copied to the CPU every
+# 10th step. Nothing else may read back per step.
+PER_STEP_SITES = {"flashtex/raster.py:_raster_view", "flashtex/stage2.py:_preview"}
+PER_STEP_BUDGET = 2 * 4 + 0.1
+
+
+def test_host_reads_per_step_stay_within_the_budget(scene, device):
+    short, long = syncs_of_a_run(scene, device, 10), syncs_of_a_run(scene, device, 20)
+    per_step = {site: (long[site] - short[site]) / 10 for site in long | short}
+    per_step = {site: n for site, n in per_step.items() if n}
+    assert set(per_step) <= PER_STEP_SITES, per_step
+    assert sum(per_step.values()) <= PER_STEP_BUDGET, per_step
+    # The set-up reads once per run (mesh check, sampler weights, loss record), not per step.
+    assert sum(short.values()) <= 10 * PER_STEP_BUDGET + 10, short
+
+
+def test_the_budget_catches_a_per_step_read(scene, monkeypatch):
+    original = AlbedoSmoothnessTerm.__call__
+
+    def planted(self, ctx):
+        value = original(self, ctx)
+        float(value)  # the defect: a loss read back at every step
+        return value
+
+    monkeypatch.setattr(AlbedoSmoothnessTerm, "__call__", planted)
+    with pytest.raises(AssertionError, match="test_device.py:planted"):
+        test_host_reads_per_step_stay_within_the_budget(scene, torch.device("cpu"))
+
+
+def test_a_run_on_the_device_matches_the_cpu_run(scene, device):
+    mesh, rm, light, cams, refs = scene
+    runs = {}
+    for dev in {torch.device("cpu"), device}:
+        result = train_texture(
+            mesh, small_field(), refs, cams, light, OptimizeConfig(iterations=6, resolution=RES, seed=2),
+            warmup=2, guidance=PoolGuidance(), sds=SDSConfig(batch_size=2), device=dev,
+        )  # fmt: skip
+        assert next(result.field.parameters()).device.type == dev.type
+        runs[dev.type] = result
+    cpu, other = runs["cpu"], runs[device.type]
+    for a, b in zip(cpu.losses, other.losses, strict=True):
+        assert a.keys() == b.keys()
+        for k in a:
+            assert b[k] == pytest.approx(a[k], rel=1e-3, abs=1e-5), (k, a, b)
