@@ -36,9 +36,16 @@ Exit status: 0 done, 1 the job failed on the server, 2 bad arguments, no server 
 
 
 def _demo(args: argparse.Namespace) -> int:
+    import torch
+
     from .demo import run_demo
     from .mesh import load_mesh
 
+    try:
+        torch.empty(0, device=args.device)
+    except (RuntimeError, AssertionError, ValueError) as exc:
+        print(f"flashtex demo: --device {args.device!r} cannot be used here: {exc}", file=sys.stderr)
+        return 2
     mesh = load_mesh(args.mesh, up_axis=args.up_axis) if args.mesh else None
     out = os.path.abspath(args.output)
     os.makedirs(os.path.dirname(out), exist_ok=True)
@@ -51,6 +58,7 @@ def _demo(args: argparse.Namespace) -> int:
         seed=args.seed,
         log=lambda s: print(s, flush=True),
         preview=args.preview,
+        device=args.device,
     )
     return 0
 
@@ -117,6 +125,9 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument(
         "--preview", help="also write PREVIEW.png and PREVIEW_relight.gif (an animated relight)"
+    )
+    demo.add_argument(
+        "--device", default="cpu", help="torch device to run on: cpu (default), cuda, cuda:1, ..."
     )
 
     tex = sub.add_parser(

@@ -18,10 +18,11 @@ from .envlight import EnvironmentLight, outdoor_environment, studio_environment
 from .gltf import write_glb
 from .hashgrid import HashGridConfig, HashGridField
 from .mesh import Mesh
-from .optimize import AlbedoSmoothnessTerm, OptimizeConfig, ReconstructionTerm, optimize_field
+from .optimize import OptimizeConfig
 from .procedural import ProceduralField
 from .render import RenderMesh, material_from_field, material_from_maps, shade_surface, surface
 from .samples import vase_mesh
+from .stage2 import train_texture
 from .turntable import linear_to_display, render_turntable
 
 
@@ -41,30 +42,33 @@ def run_demo(
     seed: int = 0,
     log: Callable[[str], None] = print,
     preview: str | None = None,
+    device: torch.device | str = "cpu",
 ) -> dict:
-    """Run the default job and write ``output`` (GLB). Returns timings and the final losses.
+    """Run the default job on ``device`` and write ``output`` (GLB). Returns timings and the losses.
 
     With ``preview`` (a path without extension) it also writes ``<preview>.png`` (the reference
     views above renders of the baked GLB at the same cameras under another light) and
     ``<preview>_relight.gif`` (the baked result, the outdoor light turning around it)."""
     t0 = time.perf_counter()
     mesh = ensure_uv(mesh or vase_mesh(), "auto", texture_size)
-    rm = RenderMesh.from_mesh(mesh)
-    light = EnvironmentLight(studio_environment())
+    rm = RenderMesh.from_mesh(mesh, device)
+    light = EnvironmentLight(studio_environment()).to(device)
     cams = canonical_cameras()
     truth = ProceduralField("stripes", frequency=5.0, roughness=0.35, metallic=0.0)
     refs = reference_views(rm, truth, cams, light, resolution)
-    log(f"[flashtex] {mesh.name}: {mesh.num_faces} triangles, 4 reference views at {resolution}^2")
+    log(
+        f"[flashtex] {mesh.name}: {mesh.num_faces} triangles, 4 reference views at {resolution}^2 on {device}"
+    )
     config = OptimizeConfig(iterations=iterations, resolution=resolution, seed=seed)
     field = HashGridField(HashGridConfig(seed=seed))
 
-    def on_step(step: int, total: int, losses: dict) -> None:
-        if step % 10 == 0 or step == total:
-            log(f"[flashtex] step {step}/{total} recon {losses.get('recon', 0.0):.3f}")
+    def on_step(step: int, total: int, preview) -> None:
+        if preview is not None:
+            log(f"[flashtex] step {step}/{total}")
 
-    result = optimize_field(
-        field, rm, [ReconstructionTerm(refs, cams, light), AlbedoSmoothnessTerm(rm)], config, on_step=on_step
-    )
+    result = train_texture(rm, field, refs, cams, light, config, device=device, on_step=on_step)
+    recon = [r["recon"] for r in result.losses if "recon" in r]
+    log(f"[flashtex] reconstruction loss {recon[0]:.3f} -> {recon[-1]:.3f}")
     maps = bake_field(mesh, result.field, texture_size)
     write_glb(BakedMesh(mesh, maps), output, extras={"flashtex": {"job": "demo", "iterations": iterations}})
     seconds = time.perf_counter() - t0
@@ -84,6 +88,7 @@ def write_preview(
     from PIL import Image
 
     light = EnvironmentLight(outdoor_environment())
+    references = references.cpu()
     with torch.no_grad():
         surf = surface(mesh, cameras, size, size)
         relit = linear_to_display(shade_surface(surf, material_from_maps(maps, surf), light))

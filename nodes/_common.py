@@ -43,6 +43,26 @@ def node_errors(display_name: str) -> Iterator[None]:
         raise kind(f"{display_name}: {exc}") from exc
 
 
+@contextlib.contextmanager
+def work_device() -> Iterator:
+    """The device ComfyUI's own nodes compute on (``--cpu``: the CPU); the VRAM the node used is
+    handed back when the block ends. Results go to :func:`keep_device` for ComfyUI's cache."""
+    import comfy.model_management
+
+    try:
+        yield comfy.model_management.get_torch_device()
+    finally:
+        comfy.model_management.soft_empty_cache()
+
+
+def keep_device():
+    """Where node outputs live between nodes (ComfyUI's intermediate device, the CPU by default),
+    so cached results hold no VRAM."""
+    import comfy.model_management
+
+    return comfy.model_management.intermediate_device()
+
+
 def progress(total: int) -> Callable[[int, int], None]:
     """An ``on_step(done, total)`` callback that drives ComfyUI's progress bar.
 

@@ -186,7 +186,9 @@ class ComfyGuidance:
             groups.setdefault(name if name in self.positive else None, []).append(i)
         for name, index in groups.items():
             idx = torch.tensor(index, device=latents.device)
-            hint = None if control_image is None else control_image[idx.cpu()].movedim(-1, 1)
+            hint = (
+                None if control_image is None else control_image[idx.to(control_image.device)].movedim(-1, 1)
+            )
             eps[idx] = self._predict(
                 latents[idx], sigma, noise[idx], self.positive[name], hint, control_strength
             )

@@ -6,7 +6,7 @@ import torch
 from comfy_api.latest import io
 
 from ..flashtex.bake import UNWRAP_MODES, BakedMesh, bake_field, ensure_uv
-from ._common import BAKED, CATEGORY, MESH, TEXTURE, node_errors, progress
+from ._common import BAKED, CATEGORY, MESH, TEXTURE, node_errors, progress, work_device
 
 NAME = "FlashTex BakeUV"
 
@@ -52,7 +52,7 @@ class BakeUV(io.ComfyNode):
 
     @classmethod
     def execute(cls, mesh, texture, resolution: int, unwrap: str, unwrap_part_faces: int) -> io.NodeOutput:
-        with node_errors(NAME):
+        with node_errors(NAME), work_device() as device:
             if unwrap == "always" and isinstance(texture, torch.nn.Module):
                 raise ValueError(
                     "a trained texture's bump is tied to the UVs it was trained on; set unwrap to 'auto' "
@@ -60,5 +60,5 @@ class BakeUV(io.ComfyNode):
                 )
             on_step = progress(1)
             uv_mesh = ensure_uv(mesh, unwrap, resolution, unwrap_part_faces)
-            maps = bake_field(uv_mesh, texture, resolution, on_step=on_step)
+            maps = bake_field(uv_mesh, texture, resolution, device=device, on_step=on_step)
         return io.NodeOutput(BakedMesh(uv_mesh, maps))

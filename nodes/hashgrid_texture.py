@@ -7,7 +7,7 @@ from comfy_api.latest import io
 
 from ..flashtex.hashgrid import HashGridConfig, HashGridField
 from ..flashtex.texture_init import fit_albedo, has_colours
-from ._common import CATEGORY, MESH, TEXTURE, node_errors, progress
+from ._common import CATEGORY, MESH, TEXTURE, keep_device, node_errors, progress, work_device
 
 NAME = "FlashTex HashGridTexture"
 D = HashGridConfig()
@@ -108,8 +108,9 @@ class HashGridTexture(io.ComfyNode):
                     raise ValueError(
                         "init_mesh has no texture or vertex colours; disconnect it to start blank"
                     )
-                with torch.inference_mode(False), torch.enable_grad():
+                with torch.inference_mode(False), torch.enable_grad(), work_device() as device:
                     field, _ = fit_albedo(
-                        field, init_mesh, init_steps, seed=seed, on_step=progress(init_steps)
+                        field, init_mesh, init_steps, seed=seed, on_step=progress(init_steps), device=device
                     )
+                    field = field.to(keep_device())
             return io.NodeOutput(field)

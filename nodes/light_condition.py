@@ -8,7 +8,7 @@ from ..flashtex.cameras import canonical_cameras
 from ..flashtex.envlight import EnvironmentLight, studio_environment
 from ..flashtex.grid import combine_grid
 from ..flashtex.render import CONDITION_MODES, RenderMesh, render_light_condition
-from ._common import CATEGORY, LIGHT, MESH, VIEWS, node_errors
+from ._common import CATEGORY, LIGHT, MESH, VIEWS, keep_device, node_errors, work_device
 
 NAME = "FlashTex RenderLightCondition"
 
@@ -67,7 +67,7 @@ class RenderLightCondition(io.ComfyNode):
     def execute(
         cls, mesh, mode: str, tile_size: int, grid_rows: int, supersample: int, light=None, views=None
     ) -> io.NodeOutput:
-        with node_errors(NAME):
+        with node_errors(NAME), work_device() as device:
             light = light if light is not None else EnvironmentLight(studio_environment())
             views = views if views is not None else canonical_cameras()
             if len(views) % grid_rows:
@@ -76,13 +76,13 @@ class RenderLightCondition(io.ComfyNode):
                     "change grid_rows or the number of views"
                 )
             tiles = render_light_condition(
-                RenderMesh.from_mesh(mesh),
+                RenderMesh.from_mesh(mesh, device),
                 views,
-                light,
+                light.to(device),
                 tile_size,
                 tile_size,
                 mode=mode,
                 supersample=supersample,
             )
-            sheet = combine_grid(tiles, grid_rows, len(views) // grid_rows)
+            sheet = combine_grid(tiles, grid_rows, len(views) // grid_rows).to(keep_device())
         return io.NodeOutput(sheet, views, light)

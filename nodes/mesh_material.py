@@ -5,7 +5,7 @@ from __future__ import annotations
 from comfy_api.latest import io
 
 from ..flashtex.bake import maps_from_mesh
-from ._common import BAKED, CATEGORY, MESH, node_errors
+from ._common import BAKED, CATEGORY, MESH, node_errors, work_device
 
 NAME = "FlashTex MeshMaterial"
 
@@ -29,5 +29,5 @@ class MeshMaterial(io.ComfyNode):
 
     @classmethod
     def execute(cls, mesh, max_resolution: int) -> io.NodeOutput:
-        with node_errors(NAME):
-            return io.NodeOutput(maps_from_mesh(mesh, max_resolution))
+        with node_errors(NAME), work_device() as device:
+            return io.NodeOutput(maps_from_mesh(mesh, max_resolution, device))

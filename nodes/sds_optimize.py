@@ -12,30 +12,23 @@ import torch
 from comfy_api.latest import io
 
 from ..flashtex.bake import ensure_uv
-from ..flashtex.cameras import canonical_cameras
-from ..flashtex.envlight import EnvironmentLight, studio_environment
-from ..flashtex.optimize import (
-    AlbedoSmoothnessTerm,
-    OptimizeConfig,
-    ReconstructionTerm,
-    Schedule,
-    optimize_field,
-)
+from ..flashtex.optimize import OptimizeConfig
 from ..flashtex.preview import to_pil
-from ..flashtex.render import RenderMesh
-from ..flashtex.sds import VIEW_NAMES, SDSConfig, SDSTerm
-from ._common import CATEGORY, CONTROL, LIGHT, MESH, TEXTURE, VIEWS, node_errors
+from ..flashtex.sds import SDSConfig, view_prompts
+from ..flashtex.stage2 import train_texture
+from ._common import CATEGORY, CONTROL, LIGHT, MESH, TEXTURE, VIEWS, keep_device, node_errors, work_device
 from ._guidance import ComfyGuidance
 
 NAME = "FlashTex SDSOptimize"
 D = OptimizeConfig()
 S = SDSConfig()
+WARMUP = 50  # reconstruction-only steps first (official code)
 
 
-def _sds_term(
-    model, positive, negative, vae, sds_control, clip, prompt: str, cfg: float, light, views, **knobs
-) -> SDSTerm:
-    """The SDS loss term for the connected diffusion model (raises ValueError naming the fix)."""
+def _guidance(
+    model, positive, negative, vae, sds_control, clip, prompt: str, cfg: float, **knobs
+) -> tuple[ComfyGuidance, SDSConfig]:
+    """The guidance of the connected diffusion model and its SDS settings (ValueError naming the fix)."""
     if positive is None or negative is None or vae is None:
         raise ValueError("with a model connected, connect positive, negative and vae too")
     if sds_control is None and any("control" in opts for _, opts in [*positive, *negative]):
@@ -46,18 +39,12 @@ def _sds_term(
     positives = positive
     if clip is not None and prompt.strip():
         positives = {
-            name: clip.encode_from_tokens_scheduled(clip.tokenize(f"{prompt.strip()}, {name} view"))
-            for name in VIEW_NAMES
+            name: clip.encode_from_tokens_scheduled(clip.tokenize(text))
+            for name, text in view_prompts(prompt).items()
         }
     guidance = ComfyGuidance(model, positives, negative, vae, cfg, sds_control)
     mode = sds_control.mode if sds_control is not None else None
-    config = SDSConfig(
-        condition_mode=mode,
-        shading="pbr" if mode in (None, "light") else "albedo",
-        view_prompts=isinstance(positives, dict),
-        **knobs,
-    )
-    return SDSTerm(guidance, light, config, canonical=views)
+    return guidance, SDSConfig.for_condition(mode, view_prompts=isinstance(positives, dict), **knobs)
 
 
 def _sds_inputs() -> list:
@@ -156,7 +143,7 @@ def _sds_inputs() -> list:
         ),
         io.Int.Input(
             "warmup",
-            default=D.warmup,
+            default=WARMUP,
             min=0,
             max=10000,
             optional=True,
@@ -271,7 +258,7 @@ class SDSOptimize(io.ComfyNode):
         clip=None,
         prompt="",
         cfg=50.0,
-        warmup=D.warmup,
+        warmup=WARMUP,
         **sds_knobs,
     ) -> io.NodeOutput:
         if not isinstance(texture, torch.nn.Module):
@@ -280,10 +267,13 @@ class SDSOptimize(io.ComfyNode):
             )
         # ComfyUI runs nodes in inference mode; the inputs' tensors are inference tensors, which
         # autograd refuses. Copies made with inference mode off are ordinary tensors.
-        with node_errors(NAME), torch.inference_mode(False), torch.enable_grad():
+        with node_errors(NAME), torch.inference_mode(False), torch.enable_grad(), work_device() as device:
             uv_mesh = ensure_uv(mesh, "auto", 2048)
-            views = copy.deepcopy(views) if views is not None else canonical_cameras()
-            light = copy.deepcopy(light) if light is not None else EnvironmentLight(studio_environment())
+            guidance = sds = None
+            if model is not None:
+                guidance, sds = _guidance(
+                    model, positive, negative, vae, sds_control, clip, prompt, cfg, **sds_knobs
+                )
             config = OptimizeConfig(
                 iterations=iterations,
                 resolution=resolution,
@@ -292,41 +282,27 @@ class SDSOptimize(io.ComfyNode):
                 lambda_reg=lambda_reg,
                 jitter_deg=jitter_deg,
                 seed=seed,
-                warmup=warmup,
             )
-            rm = RenderMesh.from_mesh(uv_mesh)
-            terms = [
-                ReconstructionTerm(reference_views.cpu().clone(), views, light),
-                AlbedoSmoothnessTerm(rm),
-            ]
-            if model is not None:
-                terms.append(
-                    _sds_term(
-                        model,
-                        positive,
-                        negative,
-                        vae,
-                        sds_control,
-                        clip,
-                        prompt,
-                        cfg,
-                        light,
-                        views,
-                        **sds_knobs,
-                    )
-                )
             plan = f"SDS after {warmup} warm-up steps" if model is not None else "reference views only"
-            logging.info(f"{NAME}: {iterations} iterations at {resolution}^2, {plan}")
+            logging.info(f"{NAME}: {iterations} iterations at {resolution}^2 on {device}, {plan}")
             bar = comfy.utils.ProgressBar(iterations)
 
-            def on_step(step: int, total: int, losses: dict) -> None:
+            def on_step(step: int, total: int, preview) -> None:
                 comfy.model_management.throw_exception_if_processing_interrupted()
-                preview = None
-                if step % 10 == 0 or step == total:
-                    shown = terms[2] if "sds" in losses else terms[0]
-                    preview = ("JPEG", to_pil(shown.last_render[0]), 512)
-                bar.update_absolute(step, total, preview)
+                bar.update_absolute(step, total, None if preview is None else ("JPEG", to_pil(preview), 512))
 
-            schedule = Schedule(warmup=warmup, alternate=model is not None)
-            result = optimize_field(texture, rm, terms, config, schedule, on_step=on_step)
-        return io.NodeOutput(result.field, uv_mesh)
+            result = train_texture(
+                uv_mesh,
+                texture,
+                reference_views.clone(),
+                copy.deepcopy(views),
+                copy.deepcopy(light),
+                config,
+                warmup,
+                guidance,
+                sds,
+                device,
+                on_step,
+            )
+            trained = result.field.to(keep_device())
+        return io.NodeOutput(trained, uv_mesh)

@@ -7,7 +7,7 @@ from comfy_api.latest import io
 from ..flashtex.envlight import EnvironmentLight, studio_environment
 from ..flashtex.render import RenderMesh
 from ..flashtex.turntable import ORBITS, render_turntable
-from ._common import BAKED, CATEGORY, LIGHT, MESH, TEXTURE, node_errors, progress
+from ._common import BAKED, CATEGORY, LIGHT, MESH, TEXTURE, keep_device, node_errors, progress, work_device
 
 NAME = "FlashTex RenderTurntable"
 
@@ -57,14 +57,14 @@ class RenderTurntable(io.ComfyNode):
     def execute(
         cls, orbit, frames, size, elevation_deg, exposure, baked=None, mesh=None, texture=None, light=None
     ) -> io.NodeOutput:
-        with node_errors(NAME):
+        with node_errors(NAME), work_device() as device:
             if baked is None and (mesh is None or texture is None):
                 raise ValueError("connect either baked, or both mesh and texture")
             light = light if light is not None else EnvironmentLight(studio_environment())
             source = baked.mesh if baked is not None else mesh
             images = render_turntable(
-                RenderMesh.from_mesh(source),
-                light,
+                RenderMesh.from_mesh(source, device),
+                light.to(device),
                 field=None if baked is not None else texture,
                 maps=baked.maps if baked is not None else None,
                 frames=frames,
@@ -73,5 +73,5 @@ class RenderTurntable(io.ComfyNode):
                 size=size,
                 exposure=exposure,
                 on_frame=progress(frames),
-            )
+            ).to(keep_device())
         return io.NodeOutput(images)
