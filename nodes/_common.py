@@ -36,7 +36,8 @@ def node_errors(display_name: str) -> Iterator[None]:
     except (ValueError, RuntimeError, OSError) as exc:
         import torch
 
-        if isinstance(exc, torch.OutOfMemoryError) or str(exc).startswith(display_name):
+        # torch.OutOfMemoryError is torch >= 2.5; torch.cuda's name for it exists in 2.4 too.
+        if isinstance(exc, torch.cuda.OutOfMemoryError) or str(exc).startswith(display_name):
             # ComfyUI handles OOM itself (frees models, reports it): keep the type.
             raise
         kind = ValueError if isinstance(exc, ValueError) else RuntimeError

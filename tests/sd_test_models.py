@@ -50,6 +50,7 @@ puts ``.venv/comfyui`` on ``sys.path`` and, without CUDA, switches ComfyUI to CP
 from __future__ import annotations
 
 import math
+import os
 import re
 import sys
 from collections.abc import Callable, Iterable
@@ -63,7 +64,10 @@ if TYPE_CHECKING:
     import comfy.model_patcher
     import comfy.sd
 
-COMFY_DIR = Path(__file__).resolve().parents[1] / ".venv" / "comfyui"
+# ComfyUI's source: scripts/setup.sh's copy, or another (FLASHTEX_COMFYUI, e.g. scripts/gpu_bundle.sh's).
+COMFY_DIR = Path(
+    os.environ.get("FLASHTEX_COMFYUI") or Path(__file__).resolve().parents[1] / ".venv" / "comfyui"
+)
 
 # SD1.5 UNet (ldm / "openaimodel" layout) as ComfyUI's detection describes it; SD15 adds num_heads=8.
 SD15_UNET_CONFIG: dict = {
