@@ -55,7 +55,7 @@ class Cameras:
 
     def to(self, device: torch.device | str | None = None, dtype: torch.dtype | None = None) -> Cameras:
         """These cameras with every tensor on ``device`` (and of ``dtype``); ``self`` if already so."""
-        device = self.device if device is None else torch.device(device)
+        device = self.device if device is None else torch.empty(0, device=device).device  # "cuda" -> "cuda:0"
         dtype = self.eye.dtype if dtype is None else dtype
         if self.eye.device == device and self.eye.dtype == dtype:
             return self

@@ -71,7 +71,7 @@ class RenderMesh:
 
     def to(self, device: torch.device | str) -> RenderMesh:
         """This mesh with its tensors on ``device`` (``self`` when already there); no new check."""
-        device = torch.device(device)
+        device = torch.empty(0, device=device).device  # "cuda" -> the concrete "cuda:0"
         if device == self.device:
             return self
         out = object.__new__(RenderMesh)

@@ -295,14 +295,14 @@ class SDSOptimize(io.ComfyNode):
                 uv_mesh,
                 texture,
                 reference_views.clone(),
-                copy.deepcopy(views),
-                copy.deepcopy(light),
-                config,
-                warmup,
-                guidance,
-                sds,
-                device,
-                on_step,
+                cameras=copy.deepcopy(views),
+                light=copy.deepcopy(light),
+                config=config,
+                warmup=warmup,
+                guidance=guidance,
+                sds=sds,
+                device=device,
+                on_step=on_step,
             )
             trained = result.field.to(keep_device())
         return io.NodeOutput(trained, uv_mesh)
