@@ -48,6 +48,12 @@ class PromptResult:
         return json.dumps(self.error) if self.error else ""
 
 
+def _data(message: dict) -> dict:
+    """A websocket message's ``data`` (a dict for every JSON message ComfyUI sends)."""
+    data = message.get("data")
+    return data if isinstance(data, dict) else {}
+
+
 class Events:
     """The JSON messages ComfyUI's websocket sends one client id, collected by a reader thread.
 
@@ -101,11 +107,11 @@ class Events:
         """The ``value`` of every ``progress`` message of that prompt's node so far, in order."""
         with self._cond:
             return [
-                m["data"]["value"]
+                _data(m)["value"]
                 for m in self.messages
                 if m.get("type") == "progress"
-                and m["data"].get("prompt_id") == prompt_id
-                and m["data"].get("node") == node
+                and _data(m).get("prompt_id") == prompt_id
+                and _data(m).get("node") == node
             ]
 
     def wait_progress(self, prompt_id: str, node: str, at_least: int, timeout_s: float) -> int:
@@ -113,14 +119,14 @@ class Events:
         message = self.wait_for(
             lambda m: (
                 m.get("type") == "progress"
-                and m["data"].get("prompt_id") == prompt_id
-                and m["data"].get("node") == node
-                and m["data"]["value"] >= at_least
+                and _data(m).get("prompt_id") == prompt_id
+                and _data(m).get("node") == node
+                and _data(m)["value"] >= at_least
             ),
             timeout_s,
             f"progress >= {at_least} of node {node}",
         )
-        return message["data"]["value"]
+        return _data(message)["value"]
 
     def close(self) -> None:
         self._ws.close()
@@ -281,14 +287,31 @@ class ComfyServer:
             if status != 200:
                 raise RuntimeError(f"the graph was refused: {body}")
             prompt_id = body["prompt_id"]
-            at = events.wait_progress(prompt_id, node, step, timeout_s)
+            first = events.wait_for(
+                lambda m: (
+                    _data(m).get("prompt_id") == prompt_id
+                    and (
+                        (
+                            m["type"] == "progress"
+                            and _data(m).get("node") == node
+                            and _data(m)["value"] >= step
+                        )
+                        or m["type"] in ("execution_error", "execution_success")
+                    )
+                ),
+                timeout_s,
+                f"progress >= {step} of node {node}",
+            )
+            if first["type"] != "progress":  # it ended before it could be interrupted
+                raise RuntimeError(f"the prompt ended before node {node} reached step {step}: {first}")
+            at = _data(first)["value"]
             self.interrupt(prompt_id)
             result = self.wait(prompt_id, timeout_s)
             # The prompt's last message: nothing of it can follow the end of its execution.
             events.wait_for(
                 lambda m: (
                     m.get("type") in ("execution_interrupted", "execution_error", "execution_success")
-                    and m["data"].get("prompt_id") == prompt_id
+                    and _data(m).get("prompt_id") == prompt_id
                 ),
                 timeout_s,
                 "end-of-prompt",
