@@ -192,7 +192,7 @@ def test_the_budget_catches_a_per_step_read(scene, monkeypatch):
 
     def planted(self, ctx):
         value = original(self, ctx)
-        float(value)  # the defect: a loss read back at every step
+        float(value.detach())  # the defect: a loss read back at every step
         return value
 
     monkeypatch.setattr(AlbedoSmoothnessTerm, "__call__", planted)
