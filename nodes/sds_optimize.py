@@ -12,7 +12,7 @@ import torch
 from comfy_api.latest import io
 
 from ..flashtex.bake import ensure_uv
-from ..flashtex.optimize import OptimizeConfig
+from ..flashtex.optimize import OptimizeConfig, Schedule
 from ..flashtex.preview import to_pil
 from ..flashtex.sds import SDSConfig, view_prompts
 from ..flashtex.stage2 import train_texture
@@ -22,7 +22,7 @@ from ._guidance import ComfyGuidance
 NAME = "FlashTex SDSOptimize"
 D = OptimizeConfig()
 S = SDSConfig()
-WARMUP = 50  # reconstruction-only steps first (official code)
+WARMUP = Schedule().warmup  # reconstruction-only steps first (official code: 50)
 
 
 def _guidance(
