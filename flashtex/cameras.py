@@ -22,6 +22,7 @@ from dataclasses import dataclass, fields
 import torch
 
 from ._checks import check_shape
+from .devices import concrete
 
 CANONICAL_ELEVATIONS_DEG = (0.0, 0.0, 15.0, 15.0)
 CANONICAL_AZIMUTHS_DEG = (0.0, 180.0, -75.0, 75.0)
@@ -55,7 +56,7 @@ class Cameras:
 
     def to(self, device: torch.device | str | None = None, dtype: torch.dtype | None = None) -> Cameras:
         """These cameras with every tensor on ``device`` (and of ``dtype``); ``self`` if already so."""
-        device = self.device if device is None else torch.empty(0, device=device).device  # "cuda" -> "cuda:0"
+        device = self.device if device is None else concrete(device)
         dtype = self.eye.dtype if dtype is None else dtype
         if self.eye.device == device and self.eye.dtype == dtype:
             return self

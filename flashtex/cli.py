@@ -36,13 +36,12 @@ Exit status: 0 done, 1 the job failed on the server, 2 bad arguments, no server 
 
 
 def _demo(args: argparse.Namespace) -> int:
-    import torch
-
     from .demo import run_demo
+    from .devices import concrete
     from .mesh import load_mesh
 
     try:
-        torch.empty(0, device=args.device)
+        concrete(args.device)
     except (RuntimeError, AssertionError, ValueError) as exc:
         print(f"flashtex demo: --device {args.device!r} cannot be used here: {exc}", file=sys.stderr)
         return 2

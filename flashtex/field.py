@@ -18,6 +18,8 @@ from typing import Protocol
 
 import torch
 
+from .devices import concrete
+
 MATERIAL_KEYS = ("albedo", "roughness", "metallic", "normal")
 MATERIAL_CHANNELS = {"albedo": 3, "roughness": 1, "metallic": 1, "normal": 3}
 
@@ -46,6 +48,6 @@ def field_on(field: MaterialField, device: torch.device | str) -> MaterialField:
     if not isinstance(field, torch.nn.Module):
         return field
     param = next(iter(field.parameters()), None)
-    if param is None or param.device == torch.device(device):
+    if param is None or param.device == concrete(device):
         return field
     return copy.deepcopy(field).to(device)

@@ -30,6 +30,7 @@ import torch.nn.functional as F
 
 from . import draws
 from .cameras import Cameras, orbit_tensors
+from .devices import concrete
 from .render import RenderMesh, Surface, surface
 from .sampling import SurfaceSampler
 from .shading import perturb_normal, shade
@@ -182,7 +183,7 @@ class ReconstructionTerm:
 
     def target(self, res: int, device: torch.device | str = "cpu") -> torch.Tensor:
         """(N, res, res, 3) the references at the render size, on ``device`` (cached)."""
-        key = (res, torch.device(device))
+        key = (res, concrete(device))
         if key not in self._resized:
             ref = self.references.to(device).permute(0, 3, 1, 2)
             if ref.shape[-1] != res or ref.shape[-2] != res:

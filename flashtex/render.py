@@ -18,6 +18,7 @@ import torch.nn.functional as F
 
 from ._checks import check_choice
 from .cameras import Cameras
+from .devices import concrete
 from .mesh import Mesh, vertex_normals
 from .raster import Visibility, check_mesh, downsample, interpolate, rasterize
 from .shading import perturb_normal, shade
@@ -71,7 +72,7 @@ class RenderMesh:
 
     def to(self, device: torch.device | str) -> RenderMesh:
         """This mesh with its tensors on ``device`` (``self`` when already there); no new check."""
-        device = torch.empty(0, device=device).device  # "cuda" -> the concrete "cuda:0"
+        device = concrete(device)
         if device == self.device:
             return self
         out = object.__new__(RenderMesh)

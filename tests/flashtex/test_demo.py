@@ -27,3 +27,11 @@ def test_demo_writes_a_glb_and_its_preview(tmp_path):
     gif = Image.open(tmp_path / "ball_relight.gif")
     frames = [np.asarray(f.convert("RGB"), dtype=np.float32) for f in ImageSequence.Iterator(gif)]
     assert len(frames) == 24 and np.abs(frames[0] - frames[6]).max() > 10  # the light turns
+
+
+def test_demo_refuses_a_device_it_cannot_use(tmp_path, capsys):
+    from flashtex.cli import main
+
+    assert main(["demo", "-o", str(tmp_path / "x.glb"), "--device", "no-such-device"]) == 2
+    assert "--device 'no-such-device' cannot be used here" in capsys.readouterr().err
+    assert not (tmp_path / "x.glb").exists()

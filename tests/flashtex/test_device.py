@@ -215,3 +215,20 @@ def test_a_run_on_the_device_matches_the_cpu_run(scene, device):
         assert a.keys() == b.keys()
         for k in a:
             assert b[k] == pytest.approx(a[k], rel=1e-3, abs=1e-5), (k, a, b)
+
+
+def test_devices_resolve_and_fields_are_copied_not_moved():
+    import doctest
+
+    import flashtex.devices
+    from flashtex.field import field_on
+
+    assert doctest.testmod(flashtex.devices).failed == 0
+    assert flashtex.devices.concrete("cpu") == torch.device("cpu")
+    if torch.cuda.is_available():
+        assert flashtex.devices.concrete("cuda") == torch.empty(0, device="cuda").device
+    field = small_field()
+    assert field_on(field, "cpu") is field  # already there: no copy
+    moved = field_on(field, "meta")  # elsewhere: a copy there, the input stays put (ComfyUI's cache)
+    assert moved is not field and next(moved.parameters()).is_meta
+    assert next(field.parameters()).device.type == "cpu"
