@@ -40,10 +40,31 @@ def list_files(root: str | os.PathLike, extensions: tuple[str, ...]) -> list[str
     return sorted(found)
 
 
+FULL_DIGEST_BYTES = 64 << 20
+
+
 def file_digest(path: str | os.PathLike, chunk: int = 1 << 20) -> str:
-    """SHA-256 of a file's content (a cache key that changes when the file is edited)."""
+    """A cache key that changes when the file is edited: SHA-256 of its content.
+
+    Files over :data:`FULL_DIGEST_BYTES` hash their size, modification time and first and last
+    ``FULL_DIGEST_BYTES / 2`` instead: hashing all of a multi-GiB scan would take seconds on
+    every queued prompt, and an edit changes the modification time anyway.
+    """
     h = hashlib.sha256()
+    size = os.path.getsize(path)
     with open(path, "rb") as f:
-        while block := f.read(chunk):
-            h.update(block)
+        if size > FULL_DIGEST_BYTES:
+            h.update(f"{size}:{os.stat(path).st_mtime_ns}".encode())
+            half = FULL_DIGEST_BYTES // 2
+            for offset in (0, size - half):
+                f.seek(offset)
+                _update(h, f, half, chunk)
+        else:
+            _update(h, f, size, chunk)
     return h.hexdigest()
+
+
+def _update(h, f, count: int, chunk: int) -> None:
+    while count > 0 and (block := f.read(min(chunk, count))):
+        h.update(block)
+        count -= len(block)
