@@ -23,6 +23,7 @@ import numpy as np
 
 from ._checks import check_choice, check_shape
 from .color import srgb_to_linear
+from .mesh_header import count_faces
 
 MESH_EXTENSIONS = (".glb", ".gltf", ".obj", ".ply", ".stl")
 UP_AXES = ("+Y", "+Z", "-Y", "-Z", "+X", "-X")
@@ -186,6 +187,13 @@ def _read_geometries(path: str) -> list:
     return list(scene.dump(concatenate=False))
 
 
+def _too_many_faces(path: str, num_faces: int, max_faces: int) -> MeshError:
+    return MeshError(
+        f"{os.path.basename(path)!r} has {num_faces} triangles, over the limit of {max_faces}; "
+        "decimate the mesh or raise the face limit"
+    )
+
+
 def load_mesh(
     path: str | os.PathLike,
     up_axis: str = "+Y",
@@ -216,6 +224,9 @@ def load_mesh(
         raise MeshError(f"unsupported file type {ext!r}; use one of {', '.join(MESH_EXTENSIONS)}")
     if not os.path.isfile(path):
         raise MeshError(f"file not found: {os.path.basename(path)!r}")
+    declared = count_faces(path)
+    if declared is not None and declared > max_faces:  # refused before parsing it
+        raise _too_many_faces(path, declared, max_faces)
     geometries = _read_geometries(path)
     parts = [g for g in geometries if isinstance(g, trimesh.Trimesh) and len(g.faces) > 0]
     if not parts:
@@ -226,10 +237,7 @@ def load_mesh(
         )
     num_faces = sum(len(g.faces) for g in parts)
     if num_faces > max_faces:
-        raise MeshError(
-            f"{os.path.basename(path)!r} has {num_faces} triangles, over the limit of {max_faces}; "
-            "decimate the mesh or raise the face limit"
-        )
+        raise _too_many_faces(path, num_faces, max_faces)
     uvs = [_part_uv(g) for g in parts]
     keep_uv = all(uv is not None for uv in uvs)
     colors = [_part_vertex_colors(g) for g in parts]

@@ -6,7 +6,9 @@ import torch
 from comfy_api.latest import io
 
 from ..flashtex.bake import UNWRAP_MODES, BakedMesh, bake_field, ensure_uv
+from ..flashtex.budget import bake_bytes
 from ._common import BAKED, CATEGORY, MESH, TEXTURE, node_errors, progress, work_device
+from ._inputs import check_memory
 
 NAME = "FlashTex BakeUV"
 
@@ -58,6 +60,8 @@ class BakeUV(io.ComfyNode):
                     "a trained texture's bump is tied to the UVs it was trained on; set unwrap to 'auto' "
                     "and connect SDSOptimize's mesh_with_uv"
                 )
+            task = f"a bake at {resolution}x{resolution}"
+            check_memory("cpu", task, bake_bytes(resolution), 0, "resolution")
             on_step = progress(1)
             uv_mesh = ensure_uv(mesh, unwrap, resolution, unwrap_part_faces)
             maps = bake_field(uv_mesh, texture, resolution, device=device, on_step=on_step)

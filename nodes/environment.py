@@ -8,6 +8,7 @@ from comfy_api.latest import io
 from ..flashtex.envlight import EnvironmentLight, load_environment, outdoor_environment, studio_environment
 from ..flashtex.paths import list_files, resolve_inside
 from ._common import CATEGORY, LIGHT, input_file_digest, node_errors
+from ._inputs import finite_numbers
 
 NAME = "FlashTex EnvironmentLight"
 BUILT_IN = {"built-in: studio": studio_environment, "built-in: outdoor": outdoor_environment}
@@ -59,6 +60,7 @@ class EnvironmentLightNode(io.ComfyNode):
         return input_file_digest(environment)
 
     @classmethod
+    @finite_numbers
     def execute(cls, environment: str, rotation_deg: float, intensity: float) -> io.NodeOutput:
         with node_errors(NAME):
             if environment in BUILT_IN:

@@ -8,6 +8,7 @@ from comfy_api.latest import io
 from ..flashtex.hashgrid import HashGridConfig, HashGridField
 from ..flashtex.texture_init import fit_albedo, has_colours
 from ._common import CATEGORY, MESH, TEXTURE, keep_device, node_errors, progress, work_device
+from ._inputs import finite_numbers
 
 NAME = "FlashTex HashGridTexture"
 D = HashGridConfig()
@@ -86,6 +87,7 @@ class HashGridTexture(io.ComfyNode):
         )
 
     @classmethod
+    @finite_numbers
     def execute(
         cls,
         levels,

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 from comfy_api.latest import io
 
+from ..flashtex.budget import images_bytes, render_views_bytes
 from ..flashtex.cameras import canonical_cameras
 from ..flashtex.envlight import EnvironmentLight, studio_environment
 from ..flashtex.grid import combine_grid
 from ..flashtex.render import CONDITION_MODES, RenderMesh, render_light_condition
 from ._common import CATEGORY, LIGHT, MESH, VIEWS, keep_device, node_errors, work_device
+from ._inputs import check_memory
 
 NAME = "FlashTex RenderLightCondition"
 
@@ -68,13 +70,17 @@ class RenderLightCondition(io.ComfyNode):
         cls, mesh, mode: str, tile_size: int, grid_rows: int, supersample: int, light=None, views=None
     ) -> io.NodeOutput:
         with node_errors(NAME), work_device() as device:
-            light = light if light is not None else EnvironmentLight(studio_environment())
             views = views if views is not None else canonical_cameras()
             if len(views) % grid_rows:
                 raise ValueError(
                     f"{len(views)} views do not fill a grid of {grid_rows} rows; "
                     "change grid_rows or the number of views"
                 )
+            need = render_views_bytes(len(views), tile_size, tile_size, supersample)
+            task = f"{len(views)} views at {tile_size}x{tile_size} (supersample {supersample})"
+            kept = images_bytes(len(views), tile_size, tile_size)
+            check_memory(device, task, need, kept, "the number of views, tile_size or supersample")
+            light = light if light is not None else EnvironmentLight(studio_environment())
             tiles = render_light_condition(
                 RenderMesh.from_mesh(mesh, device),
                 views,

@@ -8,6 +8,7 @@ from comfy_api.latest import io
 from ..flashtex.render import CONDITION_MODES
 from ._common import CATEGORY, CONTROL, node_errors
 from ._guidance import SDSControl, apply_controlnet
+from ._inputs import finite_numbers
 
 NAME = "FlashTex LightControlNetApply"
 
@@ -71,6 +72,7 @@ class LightControlNetApply(io.ComfyNode):
         )
 
     @classmethod
+    @finite_numbers
     def execute(
         cls, positive, negative, control_net, image, mode, strength, start_percent, end_percent, vae=None
     ) -> io.NodeOutput:

@@ -7,11 +7,15 @@ import os
 import folder_paths
 from comfy_api.latest import io
 
+from ..flashtex.budget import mesh_load_bytes
 from ..flashtex.mesh import MESH_EXTENSIONS, UP_AXES, load_mesh
+from ..flashtex.mesh_header import count_faces
 from ..flashtex.paths import list_files, resolve_inside
 from ._common import CATEGORY, MESH, input_file_digest, node_errors
+from ._inputs import check_memory
 
 NAME = "FlashTex LoadMesh"
+LOWER = "the mesh's triangle count (decimate it) or free memory"
 
 
 class LoadMesh(io.ComfyNode):
@@ -54,7 +58,8 @@ class LoadMesh(io.ComfyNode):
         )
 
     @classmethod
-    def validate_inputs(cls, mesh_file: str, **kwargs) -> bool | str:
+    def validate_inputs(cls, mesh_file: str) -> bool | str:
+        # Only mesh_file: ComfyUI marks every input this takes when it refuses.
         try:
             path = resolve_inside(folder_paths.get_input_directory(), mesh_file)
         except ValueError as exc:
@@ -71,5 +76,8 @@ class LoadMesh(io.ComfyNode):
     def execute(cls, mesh_file: str, up_axis: str, max_faces: int) -> io.NodeOutput:
         with node_errors(NAME):
             path = resolve_inside(folder_paths.get_input_directory(), mesh_file)
+            faces = count_faces(path)
+            if faces is not None and faces <= max_faces:  # over the limit: load_mesh says so
+                check_memory("cpu", f"loading {faces} triangles", mesh_load_bytes(faces), 0, LOWER)
             mesh = load_mesh(path, up_axis=up_axis, max_faces=max_faces)
         return io.NodeOutput(mesh, mesh.num_faces, mesh.v_uv is not None)

@@ -6,6 +6,7 @@ from comfy_api.latest import io
 
 from ..flashtex.procedural import PATTERNS, ProceduralField
 from ._common import CATEGORY, TEXTURE
+from ._inputs import finite_numbers
 
 NAME = "FlashTex ProceduralTexture"
 
@@ -58,6 +59,7 @@ class ProceduralTexture(io.ComfyNode):
         )
 
     @classmethod
+    @finite_numbers
     def execute(
         cls, pattern: str, frequency: float, roughness: float, metallic: float, bump: float
     ) -> io.NodeOutput:

@@ -18,6 +18,7 @@ from ..flashtex.sds import SDSConfig, view_prompts
 from ..flashtex.stage2 import train_texture
 from ._common import CATEGORY, CONTROL, LIGHT, MESH, TEXTURE, VIEWS, keep_device, node_errors, work_device
 from ._guidance import ComfyGuidance
+from ._inputs import finite_numbers
 
 NAME = "FlashTex SDSOptimize"
 D = OptimizeConfig()
@@ -236,6 +237,7 @@ class SDSOptimize(io.ComfyNode):
         )
 
     @classmethod
+    @finite_numbers
     def execute(
         cls,
         mesh,

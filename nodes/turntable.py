@@ -4,12 +4,15 @@ from __future__ import annotations
 
 from comfy_api.latest import io
 
+from ..flashtex.budget import images_bytes, render_views_bytes
 from ..flashtex.envlight import EnvironmentLight, studio_environment
 from ..flashtex.render import RenderMesh
 from ..flashtex.turntable import ORBITS, render_turntable
 from ._common import BAKED, CATEGORY, LIGHT, MESH, TEXTURE, keep_device, node_errors, progress, work_device
+from ._inputs import check_memory, finite_numbers
 
 NAME = "FlashTex RenderTurntable"
+SUPERSAMPLE = 2
 
 
 class RenderTurntable(io.ComfyNode):
@@ -54,12 +57,16 @@ class RenderTurntable(io.ComfyNode):
         )
 
     @classmethod
+    @finite_numbers
     def execute(
         cls, orbit, frames, size, elevation_deg, exposure, baked=None, mesh=None, texture=None, light=None
     ) -> io.NodeOutput:
         with node_errors(NAME), work_device() as device:
             if baked is None and (mesh is None or texture is None):
                 raise ValueError("connect either baked, or both mesh and texture")
+            need = render_views_bytes(frames, size, size, SUPERSAMPLE)
+            task = f"{frames} frames at {size}x{size}"
+            check_memory(device, task, need, images_bytes(frames, size, size), "frames or size")
             light = light if light is not None else EnvironmentLight(studio_environment())
             source = baked.mesh if baked is not None else mesh
             images = render_turntable(
@@ -72,6 +79,7 @@ class RenderTurntable(io.ComfyNode):
                 elevation_deg=elevation_deg,
                 size=size,
                 exposure=exposure,
+                supersample=SUPERSAMPLE,
                 on_frame=progress(frames),
             ).to(keep_device())
         return io.NodeOutput(images)

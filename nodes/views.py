@@ -2,21 +2,28 @@
 
 from __future__ import annotations
 
+import math
+
 from comfy_api.latest import io
 
 from ..flashtex.cameras import orbit_cameras
 from ._common import CATEGORY, VIEWS, node_errors
+from ._inputs import finite_numbers
 
 NAME = "FlashTex Views"
 
 
-def _angles(text: str, what: str) -> list[float]:
+def _angles(text: str, what: str, limit: float) -> list[float]:
     try:
-        return [float(x) for x in text.replace(";", ",").split(",") if x.strip()]
+        values = [float(x) for x in text.replace(";", ",").split(",") if x.strip()]
     except ValueError as exc:
         raise ValueError(
             f"{what} must be numbers separated by commas, e.g. '0, 180, -75, 75'. Got {text!r}"
         ) from exc
+    bad = [v for v in values if not (math.isfinite(v) and -limit <= v <= limit)]
+    if bad:
+        raise ValueError(f"{what} must be finite numbers in [{-limit:g}, {limit:g}] degrees. Got {bad[0]}")
+    return values
 
 
 class Views(io.ComfyNode):
@@ -60,11 +67,12 @@ class Views(io.ComfyNode):
         )
 
     @classmethod
+    @finite_numbers
     def execute(
         cls, azimuths_deg: str, elevations_deg: str, distance: float, fov_deg: float
     ) -> io.NodeOutput:
         with node_errors(NAME):
-            az, el = _angles(azimuths_deg, "azimuths_deg"), _angles(elevations_deg, "elevations_deg")
+            az, el = _angles(azimuths_deg, "azimuths_deg", 360), _angles(elevations_deg, "elevations_deg", 90)
             if not az:
                 raise ValueError("give at least one azimuth")
             if len(el) == 1:

@@ -148,8 +148,9 @@ def free_port() -> int:
 class ComfyServer:
     """Start, query and stop one ComfyUI process."""
 
-    def __init__(self, base_dir: Path, port: int | None = None) -> None:
+    def __init__(self, base_dir: Path, port: int | None = None, env: dict[str, str] | None = None) -> None:
         self.base = Path(base_dir)
+        self.env = {**os.environ, **(env or {})}
         self.port = port or free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.proc: subprocess.Popen | None = None
@@ -189,6 +190,7 @@ class ComfyServer:
                 "sqlite:///:memory:",
             ],
             cwd=COMFY_DIR,
+            env=self.env,
             stdout=log,
             stderr=subprocess.STDOUT,
             start_new_session=True,

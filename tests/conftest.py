@@ -37,7 +37,9 @@ PACK_NODES = (
 @pytest.fixture(scope="session")
 def comfy(tmp_path_factory) -> ComfyServer:
     """One ComfyUI server for the session; fails if any of the pack's nodes did not register."""
-    server = ComfyServer(tmp_path_factory.mktemp("comfy"))
+    # The memory budget of a 24 GiB machine, so refusals of oversized requests are the same on
+    # machines with more memory (the limit never binds below what this machine has free).
+    server = ComfyServer(tmp_path_factory.mktemp("comfy"), env={"FLASHTEX_MEMORY_BUDGET": "24GiB"})
     server.start()
     try:
         info = server.object_info()

@@ -145,3 +145,14 @@ def test_controlled_conditioning_without_sds_control_is_a_node_error(comfy, mode
         "FlashTex SDSOptimize: the conditioning carries a ControlNet but sds_control is not connected"
         in (result.error["exception_message"])
     )
+
+
+@pytest.mark.parametrize("name", ["strength", "start_percent", "end_percent"])
+def test_light_controlnet_refuses_nan_and_infinity_naming_the_input(comfy, models, ball, name):
+    from test_hostile_inputs import HOSTILE, queue_json, refused_inputs
+
+    for value in HOSTILE:
+        g = graph(ball, "flashtex/hostile")
+        g["9"]["inputs"][name] = value
+        answer, result = queue_json(comfy, g)
+        assert refused_inputs(answer, result, "9") == [name], (value, answer, result)

@@ -1,0 +1,129 @@
+"""Memory the heavy steps will need, estimated before they allocate, and the refusal when it
+cannot fit.
+
+Each estimate is linear in what the step scales with (pixels, texels, faces) with a cost per unit
+measured on this library's own code paths (``bench/bench_budget.py`` measures them again and
+prints measured beside assumed). Costs are peaks, rounded up, float32 throughout:
+
+* one rendered view (raster buffers, G-buffer, shading), per pixel at the supersampled size;
+* each kept image (RGB float32 and the copy made when frames or tiles are joined), per pixel;
+* a bake, per texel of the square maps (texel table, field samples, gutter fill, maps);
+* loading a mesh file, per triangle (trimesh's arrays, welding, normalisation).
+
+Sizes are bytes (int). Messages name quantities, never node widgets: callers say what to lower.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+
+RENDER_BYTES_PER_PIXEL = 240
+IMAGE_BYTES_PER_PIXEL = 48
+BAKE_BYTES_PER_TEXEL = 256
+LOAD_BYTES_PER_FACE = 680
+
+
+class MemoryBudgetError(ValueError):
+    """A request that would need more memory than is free; the message says how much of each."""
+
+
+def render_views_bytes(views: int, height: int, width: int, supersample: int = 1) -> int:
+    """Peak bytes of rendering ``views`` images of ``height`` x ``width`` one at a time and
+    keeping them all (light-condition sheets, turntables).
+
+    Example:
+        >>> render_views_bytes(4, 512, 512) // 2**20
+        108
+    """
+    per_view = RENDER_BYTES_PER_PIXEL * height * width * supersample * supersample
+    return per_view + IMAGE_BYTES_PER_PIXEL * views * height * width
+
+
+def images_bytes(count: int, height: int, width: int) -> int:
+    """Bytes of ``count`` RGB float32 images: what a render hands on (ComfyUI's IMAGE).
+
+    Example:
+        >>> images_bytes(24, 512, 512) // 2**20
+        72
+    """
+    return 12 * count * height * width
+
+
+def bake_bytes(resolution: int) -> int:
+    """Peak bytes of baking ``resolution`` x ``resolution`` material maps.
+
+    Example:
+        >>> bake_bytes(2048) // 2**30
+        1
+    """
+    return BAKE_BYTES_PER_TEXEL * resolution * resolution
+
+
+def mesh_load_bytes(num_faces: int) -> int:
+    """Peak bytes of loading a mesh of ``num_faces`` triangles.
+
+    Example:
+        >>> mesh_load_bytes(1_000_000) // 2**20
+        648
+    """
+    return LOAD_BYTES_PER_FACE * num_faces
+
+
+def format_bytes(n: float) -> str:
+    """``n`` bytes in binary units with 3 significant figures.
+
+    Example:
+        >>> format_bytes(3 * 2**30), format_bytes(512), format_bytes(2.5 * 2**40)
+        ('3 GiB', '512 B', '2.5 TiB')
+    """
+    units = ("B", "KiB", "MiB", "GiB", "TiB", "PiB")
+    k = min(int(math.log(max(n, 1), 1024)), len(units) - 1)
+    return f"{int(n)} B" if k == 0 else f"{n / 1024**k:.3g} {units[k]}"
+
+
+def parse_bytes(text: str) -> int:
+    """A size such as ``"16GiB"``, ``"512 MB"``, ``"2e9"`` in bytes (K/M/G/T: powers of 1024).
+
+    Raises:
+        ValueError: not a positive finite size.
+
+    Example:
+        >>> parse_bytes("16GiB"), parse_bytes("512 M"), parse_bytes("1000")
+        (17179869184, 536870912, 1000)
+    """
+    match = re.fullmatch(r"\s*([0-9.eE+]+)\s*([kKmMgGtT]?)(i?[bB])?\s*", text)
+    value = float(match.group(1)) if match and _is_number(match.group(1)) else math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"a memory size must be a positive number and a unit, e.g. 16GiB. Got {text!r}")
+    return int(value * 1024 ** "_KMGT".index(match.group(2).upper() or "_"))
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def check_fits(task: str, need: int, free: int, memory: str, lower: str) -> None:
+    """Refuse ``task`` when its estimated ``need`` exceeds the ``free`` bytes of ``memory``.
+
+    Args:
+        task: what was asked, e.g. ``"5000 views at 2048x2048"``.
+        need, free: bytes.
+        memory: which memory, e.g. ``"RAM"`` or ``"memory on cuda:0"``.
+        lower: what the caller can lower, e.g. ``"the number of views or the tile size"``.
+
+    Raises:
+        MemoryBudgetError: ``need > free``.
+
+    Example:
+        >>> check_fits("a bake at 1024x1024", bake_bytes(1024), 2**30, "RAM", "the resolution")
+    """
+    if need > free:
+        raise MemoryBudgetError(
+            f"{task} needs about {format_bytes(need)} of {memory}, but {format_bytes(free)} is free; "
+            f"lower {lower}"
+        )

@@ -1,0 +1,84 @@
+"""Triangle counts of mesh files read from their headers, without loading them.
+
+Used to refuse a file that is over a face limit, or would not fit in memory, before parsing it
+(parsing a 50-million-face file takes minutes and tens of GiB). Counts are of triangles as the
+file stores them: binary STL and glTF give them exactly; PLY and OBJ count faces as written, so
+a polygon counts once however many triangles it becomes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import struct
+
+_CHUNK = 1 << 24
+_PLY_FACES = re.compile(rb"^element\s+face\s+(\d+)\s*$", re.MULTILINE)
+
+
+def count_faces(path: str | os.PathLike) -> int | None:
+    """The number of faces ``path`` declares, or None when its format does not say cheaply.
+
+    Args:
+        path: a ``.stl``, ``.ply``, ``.glb``, ``.gltf`` or ``.obj`` file.
+
+    Returns:
+        Binary STL: its triangle count. ASCII STL: its ``facet`` lines. PLY: ``element face``
+        of its header. glTF/GLB: indices (or vertices) / 3 summed over triangle primitives, once
+        per mesh (instancing by nodes is not counted). OBJ: its ``f`` lines. None for anything
+        unreadable: the loader reports that.
+    """
+    path = os.fspath(path)
+    ext = os.path.splitext(path)[1].lower()
+    try:
+        with open(path, "rb") as f:
+            if ext == ".stl":
+                return _stl(f, os.path.getsize(path))
+            if ext == ".ply":
+                match = _PLY_FACES.search(f.read(1 << 16).split(b"end_header")[0])
+                return int(match.group(1)) if match else None
+            if ext == ".glb":
+                magic, _, _, length, kind = struct.unpack("<4sIIII", f.read(20))
+                return _gltf(json.loads(f.read(length))) if magic == b"glTF" and kind == 0x4E4F534A else None
+            if ext == ".gltf":
+                return _gltf(json.load(f))
+            if ext == ".obj":
+                return _count_lines(f, b"f ")
+    except (OSError, ValueError, KeyError, TypeError, IndexError, struct.error):
+        return None
+    return None
+
+
+def _stl(f, size: int) -> int | None:
+    head = f.read(84)
+    if len(head) == 84:
+        declared = struct.unpack("<I", head[80:84])[0]
+        if 84 + 50 * declared == size:
+            return declared
+    f.seek(0)
+    return _count_lines(f, b"facet ") if head.lstrip().startswith(b"solid") else None
+
+
+def _gltf(doc: dict) -> int:
+    accessors = doc.get("accessors", [])
+    total = 0
+    for mesh in doc.get("meshes", []):
+        for prim in mesh.get("primitives", []):
+            if prim.get("mode", 4) != 4:
+                continue
+            source = prim["indices"] if "indices" in prim else prim["attributes"]["POSITION"]
+            total += int(accessors[source]["count"]) // 3
+    return total
+
+
+def _count_lines(f, start: bytes) -> int:
+    """Lines beginning with ``start`` (after optional blanks), read in 16 MiB chunks."""
+    pattern = re.compile(rb"\n[ \t]*" + re.escape(start))
+    total, tail = 0, b"\n"
+    while chunk := f.read(_CHUNK):
+        block = tail + chunk
+        cut = block.rfind(b"\n")  # the line begun there may go on in the next chunk
+        total += len(pattern.findall(block, 0, cut))
+        tail = block[cut:]
+    return total + len(pattern.findall(tail))
