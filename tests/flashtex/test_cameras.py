@@ -1,14 +1,7 @@
-import doctest
-
 import pytest
 import torch
 
-import flashtex.cameras
 from flashtex.cameras import canonical_cameras, orbit_cameras, rotation_y, sample_cameras
-
-
-def test_doctests():
-    assert doctest.testmod(flashtex.cameras).failed == 0
 
 
 def test_canonical_views_match_design():

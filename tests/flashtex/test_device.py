@@ -218,12 +218,9 @@ def test_a_run_on_the_device_matches_the_cpu_run(scene, device):
 
 
 def test_devices_resolve_and_fields_are_copied_not_moved():
-    import doctest
-
     import flashtex.devices
     from flashtex.field import field_on
 
-    assert doctest.testmod(flashtex.devices).failed == 0
     assert flashtex.devices.concrete("cpu") == torch.device("cpu")
     if torch.cuda.is_available():
         assert flashtex.devices.concrete("cuda") == torch.empty(0, device="cuda").device

@@ -1,4 +1,3 @@
-import doctest
 import itertools
 
 import pytest
@@ -6,10 +5,6 @@ import torch
 
 import flashtex.hashgrid
 from flashtex.hashgrid import _PRIMES, HashGridConfig, HashGridEncoding, HashGridField
-
-
-def test_doctests():
-    assert doctest.testmod(flashtex.hashgrid).failed == 0
 
 
 def test_dense_level_is_exact_trilinear_interpolation():

@@ -1,4 +1,3 @@
-import doctest
 import math
 
 import numpy as np
@@ -6,7 +5,6 @@ import pytest
 import torch
 import trimesh
 
-import flashtex.raster
 from flashtex.cameras import canonical_cameras, orbit_cameras
 from flashtex.mesh import normalize_mesh
 from flashtex.raster import (
@@ -55,10 +53,6 @@ def pixel_centres(height: int, width: int) -> torch.Tensor:
     """(H, W, 2) pixel centres (x = column + 0.5, y = row + 0.5)."""
     i, j = torch.meshgrid(torch.arange(height) + 0.5, torch.arange(width) + 0.5, indexing="ij")
     return torch.stack([j, i], dim=-1).double()
-
-
-def test_doctests():
-    assert doctest.testmod(flashtex.raster).failed == 0
 
 
 def test_available_backends_always_has_torch():

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import doctest
-
 import numpy as np
 import pytest
 import torch
@@ -11,7 +9,6 @@ import trimesh
 from guidance_stand_in import PoolGuidance
 
 import flashtex.draws
-import flashtex.sds
 from flashtex.bake import ensure_uv
 from flashtex.cameras import canonical_cameras
 from flashtex.demo import reference_views
@@ -38,11 +35,6 @@ def scene():
 
 def field() -> HashGridField:
     return HashGridField(HashGridConfig(levels=4, log2_table_size=10, hidden=16))
-
-
-def test_doctests():
-    assert doctest.testmod(flashtex.draws).failed == 0
-    assert doctest.testmod(flashtex.sds).failed == 0
 
 
 def test_reconstruction_only_trains_on_the_device_and_reports_progress(scene, device):

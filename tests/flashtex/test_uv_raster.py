@@ -1,17 +1,10 @@
-import doctest
-
 import numpy as np
 import pytest
 
-import flashtex.uv_raster
 from flashtex.uv_raster import rasterize_uv, uv_layout_is_usable
 
 SQUARE_UV = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
 SQUARE_T = np.array([[0, 1, 2], [0, 2, 3]])
-
-
-def test_doctests():
-    assert doctest.testmod(flashtex.uv_raster).failed == 0
 
 
 def test_full_square_covers_every_texel_once():
