@@ -23,7 +23,8 @@ import torch.nn.functional as F
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from flashtex.cameras import canonical_cameras  # noqa: E402
-from flashtex.envlight import EnvironmentLight, studio_environment  # noqa: E402
+from flashtex.environments import studio_environment  # noqa: E402
+from flashtex.envlight import EnvironmentLight  # noqa: E402
 from flashtex.hashgrid import _PRIMES, HashGridEncoding, HashGridField  # noqa: E402
 from flashtex.optimize import jittered  # noqa: E402
 from flashtex.render import RenderMesh, surface  # noqa: E402

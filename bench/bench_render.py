@@ -21,7 +21,8 @@ import trimesh
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from flashtex.cameras import canonical_cameras  # noqa: E402
-from flashtex.envlight import EnvironmentLight, studio_environment  # noqa: E402
+from flashtex.environments import studio_environment  # noqa: E402
+from flashtex.envlight import EnvironmentLight  # noqa: E402
 from flashtex.mesh import Mesh, normalize_mesh  # noqa: E402
 from flashtex.raster import available_backends, rasterize  # noqa: E402
 from flashtex.render import RenderMesh, render_light_condition, surface  # noqa: E402

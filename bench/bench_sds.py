@@ -37,7 +37,8 @@ import comfy_inproc  # noqa: E402
 import sd_test_models  # noqa: E402
 
 from flashtex.cameras import canonical_cameras  # noqa: E402
-from flashtex.envlight import EnvironmentLight, studio_environment  # noqa: E402
+from flashtex.environments import studio_environment  # noqa: E402
+from flashtex.envlight import EnvironmentLight  # noqa: E402
 from flashtex.hashgrid import HashGridField  # noqa: E402
 from flashtex.optimize import OptimizeConfig, StepContext  # noqa: E402
 from flashtex.render import RenderMesh, render_light_condition  # noqa: E402

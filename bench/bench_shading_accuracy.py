@@ -32,7 +32,8 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from flashtex.envlight import EnvironmentLight, outdoor_environment, studio_environment  # noqa: E402
+from flashtex.environments import outdoor_environment, studio_environment  # noqa: E402
+from flashtex.envlight import EnvironmentLight  # noqa: E402
 from flashtex.shading import shade, shade_monte_carlo  # noqa: E402
 
 ROUGHNESS = (0.1, 0.3, 0.5, 0.7, 1.0)

@@ -61,7 +61,8 @@ import flashtex.render as render_module  # noqa: E402
 import flashtex.sds as sds_module  # noqa: E402
 from flashtex.bake import BakedMesh, bake_field, ensure_uv  # noqa: E402
 from flashtex.cameras import canonical_cameras  # noqa: E402
-from flashtex.envlight import EnvironmentLight, studio_environment  # noqa: E402
+from flashtex.environments import studio_environment  # noqa: E402
+from flashtex.envlight import EnvironmentLight  # noqa: E402
 from flashtex.field import field_on  # noqa: E402
 from flashtex.gltf import write_glb  # noqa: E402
 from flashtex.grid import combine_grid, split_grid  # noqa: E402

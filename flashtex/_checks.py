@@ -6,6 +6,8 @@ came. The message is only formatted on failure, so the checks cost nothing on th
 
 from __future__ import annotations
 
+import math
+import numbers
 from collections.abc import Sequence
 
 import numpy as np
@@ -46,3 +48,17 @@ def check_choice(name: str, value: str, choices: Sequence[str]) -> None:
     """Check that a string setting is one of ``choices``."""
     if value not in choices:
         raise ValueError(f"{name} must be one of {list(choices)}. Got {value!r}")
+
+
+def _check_last_dim(name: str, x: torch.Tensor, size: int) -> None:
+    if not isinstance(x, torch.Tensor):
+        raise TypeError(f"{name} must be a torch.Tensor. Got {type(x).__name__}")
+    if x.dim() < 1 or x.shape[-1] != size:
+        raise ValueError(f"{name} must have shape (..., {size}). Got {tuple(x.shape)}")
+
+
+def _check_scalar(name: str, value: float, low: float | None = None) -> None:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+        raise ValueError(f"{name} must be a finite number. Got {value!r}")
+    if low is not None and value < low:
+        raise ValueError(f"{name} must be >= {low}. Got {value}")

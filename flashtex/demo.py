@@ -14,7 +14,8 @@ import torch
 
 from .bake import BakedMesh, bake_field, ensure_uv
 from .cameras import canonical_cameras
-from .envlight import EnvironmentLight, outdoor_environment, studio_environment
+from .environments import outdoor_environment, studio_environment
+from .envlight import EnvironmentLight
 from .gltf import write_glb
 from .hashgrid import HashGridConfig, HashGridField
 from .mesh import Mesh

@@ -8,7 +8,7 @@ Materials follow the metallic-roughness model of glTF:
 * ``spec_col = 0.04 (1 - k_m) + k_c k_m`` (F0), ``diff_col = k_c (1 - k_m)``.
 
 The BRDF (:func:`brdf_ggx`) is ``diff_col / pi + D G F / (4 n.l n.v)`` with the GGX distribution D,
-height-correlated Smith G and Schlick F of :mod:`flashtex.envlight`. :func:`shade` integrates it
+height-correlated Smith G and Schlick F of :mod:`flashtex.ggx`. :func:`shade` integrates it
 against the light with the split-sum approximation (Karis 2013, as in nvdiffrec)::
 
     colour = diffuse(n) diff_col + specular(reflect(-v, n), k_r) (spec_col A + B),
@@ -25,23 +25,19 @@ import math
 
 import torch
 
-from .envlight import (
-    MIN_ROUGHNESS,
-    EnvironmentLight,
-    dir_to_latlong_uv,
+from .envlight import MIN_ROUGHNESS, EnvironmentLight
+from .ggx import (
     fg_lookup,
     fresnel_schlick,
     ggx_alpha,
     ggx_d,
     ggx_sample_visible,
     hammersley,
-    latlong_solid_angle,
-    latlong_to_dir,
-    latlong_uv_to_dir,
     orthonormal_frame,
     smith_g,
     smith_lambda,
 )
+from .latlong import dir_to_latlong_uv, latlong_solid_angle, latlong_to_dir, latlong_uv_to_dir
 
 MIN_N_DOT_V = 1e-4
 DIELECTRIC_F0 = 0.04
@@ -171,7 +167,7 @@ def shade_monte_carlo(
 
     Three sampling strategies, combined with the balance heuristic (Veach 1995),
     ``sum_i f(l_i) L(l_i) n.l_i / sum_k S_k p_k(l_i)``: a quarter of the S samples follow the cosine
-    lobe, a quarter the GGX normals visible from v (:func:`flashtex.envlight.ggx_sample_visible`),
+    lobe, a quarter the GGX normals visible from v (:func:`flashtex.ggx.ggx_sample_visible`),
     half the light itself (piecewise constant over ``light.radiance`` on a ``2 env_height x
     env_height`` lat-long grid, so a small sun is found). Cosine and GGX use one Hammersley set
     per point with its own random shift (Cranley-Patterson rotation); everything is

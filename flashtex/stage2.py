@@ -17,7 +17,8 @@ from collections.abc import Callable
 import torch
 
 from .cameras import Cameras, canonical_cameras
-from .envlight import EnvironmentLight, studio_environment
+from .environments import studio_environment
+from .envlight import EnvironmentLight
 from .mesh import Mesh
 from .optimize import (
     AlbedoSmoothnessTerm,

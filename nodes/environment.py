@@ -5,7 +5,8 @@ from __future__ import annotations
 import folder_paths
 from comfy_api.latest import io
 
-from ..flashtex.envlight import EnvironmentLight, load_environment, outdoor_environment, studio_environment
+from ..flashtex.environments import load_environment, outdoor_environment, studio_environment
+from ..flashtex.envlight import EnvironmentLight
 from ..flashtex.paths import list_files, resolve_inside
 from ._common import CATEGORY, LIGHT, input_file_digest, node_errors
 

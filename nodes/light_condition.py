@@ -5,7 +5,8 @@ from __future__ import annotations
 from comfy_api.latest import io
 
 from ..flashtex.cameras import canonical_cameras
-from ..flashtex.envlight import EnvironmentLight, studio_environment
+from ..flashtex.environments import studio_environment
+from ..flashtex.envlight import EnvironmentLight
 from ..flashtex.grid import combine_grid
 from ..flashtex.render import CONDITION_MODES, RenderMesh, render_light_condition
 from ._common import CATEGORY, LIGHT, MESH, VIEWS, keep_device, node_errors, work_device

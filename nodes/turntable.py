@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from comfy_api.latest import io
 
-from ..flashtex.envlight import EnvironmentLight, studio_environment
+from ..flashtex.environments import studio_environment
+from ..flashtex.envlight import EnvironmentLight
 from ..flashtex.render import RenderMesh
 from ..flashtex.turntable import ORBITS, render_turntable
 from ._common import BAKED, CATEGORY, LIGHT, MESH, TEXTURE, keep_device, node_errors, progress, work_device

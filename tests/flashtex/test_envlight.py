@@ -5,20 +5,10 @@ import pytest
 import torch
 
 from flashtex.cameras import rotation_y
-from flashtex.envlight import (
-    SPECULAR_ROUGHNESS,
-    EnvironmentLight,
-    dir_to_latlong_uv,
-    fg_lookup,
-    fg_table,
-    ggx_d,
-    latlong_solid_angle,
-    latlong_to_dir,
-    latlong_uv_to_dir,
-    load_environment,
-    outdoor_environment,
-    studio_environment,
-)
+from flashtex.environments import load_environment, outdoor_environment, studio_environment
+from flashtex.envlight import SPECULAR_ROUGHNESS, EnvironmentLight
+from flashtex.ggx import fg_lookup, fg_table, ggx_d
+from flashtex.latlong import dir_to_latlong_uv, latlong_solid_angle, latlong_to_dir, latlong_uv_to_dir
 from flashtex.shading import brdf_ggx, shade
 
 
@@ -396,3 +386,15 @@ def test_load_refusals_say_what_is_wrong(tmp_path):
     write_image(tmp_path / "nan.exr", bad, oiio.FLOAT)
     with pytest.raises(ValueError, match="has 2 pixels with NaN or infinite values; fix them"):
         load_environment(tmp_path / "nan.exr")
+
+
+def test_doctests():
+    import doctest
+
+    import flashtex.environments
+    import flashtex.envlight
+    import flashtex.ggx
+    import flashtex.latlong
+
+    for module in (flashtex.latlong, flashtex.ggx, flashtex.envlight, flashtex.environments):
+        assert doctest.testmod(module).failed == 0, module.__name__

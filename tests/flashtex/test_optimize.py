@@ -6,7 +6,8 @@ import trimesh
 from flashtex.bake import ensure_uv
 from flashtex.cameras import canonical_cameras
 from flashtex.demo import reference_views
-from flashtex.envlight import EnvironmentLight, studio_environment
+from flashtex.environments import studio_environment
+from flashtex.envlight import EnvironmentLight
 from flashtex.hashgrid import HashGridConfig, HashGridField
 from flashtex.mesh import Mesh, normalize_mesh
 from flashtex.optimize import (

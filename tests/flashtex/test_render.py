@@ -5,7 +5,8 @@ import trimesh
 
 from flashtex.bake import bake_field, ensure_uv
 from flashtex.cameras import canonical_cameras, orbit_cameras
-from flashtex.envlight import EnvironmentLight, studio_environment
+from flashtex.environments import studio_environment
+from flashtex.envlight import EnvironmentLight
 from flashtex.mesh import Mesh, normalize_mesh
 from flashtex.procedural import ProceduralField
 from flashtex.render import (

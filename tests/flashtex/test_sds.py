@@ -11,7 +11,8 @@ import trimesh
 from guidance_stand_in import PoolGuidance
 
 from flashtex.cameras import orbit_cameras
-from flashtex.envlight import EnvironmentLight, studio_environment
+from flashtex.environments import studio_environment
+from flashtex.envlight import EnvironmentLight
 from flashtex.hashgrid import HashGridConfig, HashGridField
 from flashtex.mesh import Mesh
 from flashtex.optimize import OptimizeConfig, Schedule, StepContext

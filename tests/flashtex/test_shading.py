@@ -5,7 +5,9 @@ import torch
 
 from bench.bench_shading_accuracy import ALBEDO, sphere_pixels, split_sum_errors
 from flashtex.cameras import rotation_y
-from flashtex.envlight import EnvironmentLight, fg_lookup, studio_environment
+from flashtex.environments import studio_environment
+from flashtex.envlight import EnvironmentLight
+from flashtex.ggx import fg_lookup
 from flashtex.shading import (
     brdf_ggx,
     perturb_normal,
@@ -215,7 +217,7 @@ def test_shade_input_errors(studio):
 def test_shading_made_in_inference_mode_first_still_trains():
     # ComfyUI renders (inference mode) before it optimises: cached tables must not become
     # inference tensors that autograd then refuses.
-    from flashtex.envlight import _fg_table, _fg_texture
+    from flashtex.ggx import _fg_table, _fg_texture
 
     _fg_table.cache_clear()
     _fg_texture.cache_clear()

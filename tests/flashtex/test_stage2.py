@@ -15,7 +15,8 @@ import flashtex.sds
 from flashtex.bake import ensure_uv
 from flashtex.cameras import canonical_cameras
 from flashtex.demo import reference_views
-from flashtex.envlight import EnvironmentLight, studio_environment
+from flashtex.environments import studio_environment
+from flashtex.envlight import EnvironmentLight
 from flashtex.hashgrid import HashGridConfig, HashGridField
 from flashtex.mesh import Mesh
 from flashtex.optimize import OptimizeConfig

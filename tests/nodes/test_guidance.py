@@ -12,7 +12,8 @@ import trimesh
 from comfy_inproc import guidance_module
 
 from flashtex.cameras import canonical_cameras
-from flashtex.envlight import EnvironmentLight, studio_environment
+from flashtex.environments import studio_environment
+from flashtex.envlight import EnvironmentLight
 from flashtex.hashgrid import HashGridConfig, HashGridField
 from flashtex.mesh import Mesh
 from flashtex.optimize import OptimizeConfig, StepContext
