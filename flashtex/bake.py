@@ -14,7 +14,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from ._checks import check_choice, check_range, check_shape
+from .checks import check_choice, check_range, check_shape
 from .field import MATERIAL_CHANNELS, MATERIAL_KEYS, MaterialField, check_material, field_on
 from .mesh import Mesh
 from .unwrap import unwrap_uv

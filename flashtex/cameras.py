@@ -21,7 +21,7 @@ from dataclasses import dataclass, fields
 
 import torch
 
-from ._checks import check_shape
+from .checks import check_shape
 from .devices import concrete
 
 CANONICAL_ELEVATIONS_DEG = (0.0, 0.0, 15.0, 15.0)

@@ -36,7 +36,7 @@ import math
 import torch
 import torch.nn.functional as F
 
-from ._checks import _check_last_dim, _check_scalar, check_finite
+from .checks import check_broadcast_inputs, check_finite, check_number, check_same_device
 from .latlong import _pad_wrap, _sample, _wrapped_uv, latlong_solid_angle, latlong_to_dir
 
 MIN_ROUGHNESS = 0.08
@@ -205,8 +205,8 @@ class EnvironmentLight:
         check_finite("latlong", latlong)
         if bool((latlong < 0).any()):
             raise ValueError("latlong holds negative radiance; clamp it to >= 0 (load_environment does)")
-        _check_scalar("intensity", intensity, low=0.0)
-        _check_scalar("rotation_deg", rotation_deg)
+        check_number("intensity", intensity, low=0.0)
+        check_number("rotation_deg", rotation_deg)
         with torch.no_grad():
             image = latlong.detach().to(torch.float32).permute(2, 0, 1).contiguous()
             self._radiance = _pad_wrap(image)
@@ -231,14 +231,14 @@ class EnvironmentLight:
 
     def rotated(self, angle_deg: float) -> EnvironmentLight:
         """This light turned a further ``angle_deg`` about +Y: rotations add up."""
-        _check_scalar("angle_deg", angle_deg)
+        check_number("angle_deg", angle_deg)
         out = copy.copy(self)
         out.rotation_deg = self.rotation_deg + float(angle_deg)
         return out
 
     def scaled(self, factor: float) -> EnvironmentLight:
         """This light with its intensity multiplied by ``factor`` >= 0."""
-        _check_scalar("factor", factor, low=0.0)
+        check_number("factor", factor, low=0.0)
         out = copy.copy(self)
         out.intensity = self.intensity * float(factor)
         return out
@@ -258,14 +258,16 @@ class EnvironmentLight:
 
     def radiance(self, dirs: torch.Tensor) -> torch.Tensor:
         """Radiance arriving from ``dirs`` (..., 3) world directions -> (..., 3) linear (bilinear)."""
-        self._check_input("dirs", dirs)
+        check_broadcast_inputs(dirs=(dirs, 3))
+        check_same_device("dirs", dirs, "the light", self._radiance)
         out = _sample(self._radiance, dirs.reshape(-1, 3), self._u_shift) * self.intensity
         return out.reshape(*dirs.shape[:-1], 3)
 
     def diffuse(self, normals: torch.Tensor) -> torch.Tensor:
         """Irradiance / pi for ``normals`` (..., 3) unit world -> (..., 3): the cosine-weighted mean
         radiance over the hemisphere, so a Lambert surface shades as ``albedo * diffuse(n)``."""
-        self._check_input("normals", normals)
+        check_broadcast_inputs(normals=(normals, 3))
+        check_same_device("normals", normals, "the light", self._radiance)
         out = _sample(self._irradiance, normals.reshape(-1, 3), self._u_shift) * self.intensity
         return out.reshape(*normals.shape[:-1], 3)
 
@@ -280,10 +282,11 @@ class EnvironmentLight:
         Returns:
             (..., 3) linear, of the broadcast shape; linear in roughness between the levels.
         """
-        self._check_input("dirs", dirs)
-        if not isinstance(roughness, torch.Tensor):
+        if not isinstance(roughness, torch.Tensor) and isinstance(dirs, torch.Tensor):
             roughness = torch.full((1,), float(roughness), dtype=dirs.dtype, device=dirs.device)
-        _check_last_dim("roughness", roughness, 1)
+        check_broadcast_inputs(dirs=(dirs, 3), roughness=(roughness, 1))
+        check_same_device("dirs", dirs, "the light", self._radiance)
+        check_same_device("roughness", roughness, "dirs", dirs)
         lead = torch.broadcast_shapes(dirs.shape[:-1], roughness.shape[:-1])
         d = dirs.expand(*lead, 3).reshape(-1, 3)
         lower, frac = _level_index(roughness.to(d.dtype).expand(*lead, 1).reshape(-1))
@@ -300,13 +303,6 @@ class EnvironmentLight:
         )
         lo, hi = out[0, :, 0], out[0, :, 1]
         return ((lo + (hi - lo) * frac) * self.intensity).transpose(0, 1).reshape(*lead, 3)
-
-    def _check_input(self, name: str, x: torch.Tensor) -> None:
-        _check_last_dim(name, x, 3)
-        if x.device != self.device:
-            raise ValueError(
-                f"{name} is on {x.device} but the light is on {self.device}; use light.to(device)"
-            )
 
     def __repr__(self) -> str:
         return (

@@ -18,6 +18,7 @@ from typing import Protocol
 
 import torch
 
+from .checks import check_shape
 from .devices import concrete
 
 MATERIAL_KEYS = ("albedo", "roughness", "metallic", "normal")
@@ -33,12 +34,7 @@ def check_material(sample: dict[str, torch.Tensor], num_points: int) -> None:
     for key in MATERIAL_KEYS:
         if key not in sample:
             raise ValueError(f"a material field must return {list(MATERIAL_KEYS)}; {key!r} is missing")
-        shape = tuple(sample[key].shape)
-        if shape != (num_points, MATERIAL_CHANNELS[key]):
-            raise ValueError(
-                f"material field output {key!r} must have shape ({num_points}, "
-                f"{MATERIAL_CHANNELS[key]}). Got {shape}"
-            )
+        check_shape(f"material field output {key!r}", sample[key], (num_points, MATERIAL_CHANNELS[key]))
 
 
 def field_on(field: MaterialField, device: torch.device | str) -> MaterialField:

@@ -21,7 +21,7 @@ import math
 import torch
 import torch.nn.functional as F
 
-from ._checks import _check_last_dim, check_range
+from .checks import check_broadcast_inputs, check_range
 
 _FG_SAMPLES = 1024
 
@@ -200,8 +200,7 @@ def fg_lookup(
     Returns:
         ``(A, B)``, each (..., 1) of the broadcast shape: the specular integral is ``F0 A + B``.
     """
-    _check_last_dim("n_dot_v", n_dot_v, 1)
-    _check_last_dim("roughness", roughness, 1)
+    check_broadcast_inputs(n_dot_v=(n_dot_v, 1), roughness=(roughness, 1))
     lead = torch.broadcast_shapes(n_dot_v.shape[:-1], roughness.shape[:-1])
     nv = n_dot_v.expand(*lead, 1).reshape(-1)
     r = roughness.to(nv.dtype).expand(*lead, 1).reshape(-1)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import torch
 
-from ._checks import check_shape
+from .checks import check_shape
 
 
 def split_grid(sheet: torch.Tensor, rows: int = 2, cols: int = 2) -> torch.Tensor:

@@ -20,7 +20,7 @@ import math
 import torch
 import torch.nn.functional as F
 
-from ._checks import _check_last_dim
+from .checks import check_shape, check_tensor
 
 
 def latlong_to_dir(
@@ -56,7 +56,8 @@ def latlong_uv_to_dir(uv: torch.Tensor) -> torch.Tensor:
         >>> latlong_uv_to_dir(torch.tensor([0.75, 0.5]))  # +X
         tensor([ 1.0000e+00, -4.3711e-08,  4.3711e-08])
     """
-    _check_last_dim("uv", uv, 2)
+    check_tensor("uv", uv)
+    check_shape("uv", uv, ("*", 2))
     theta = uv[..., 1] * math.pi
     phi = (uv[..., 0] - 0.5) * (2.0 * math.pi)
     # Inverse of u = 0.5 + atan2(x, -z) / (2 pi), v = acos(y) / pi.
@@ -79,7 +80,8 @@ def dir_to_latlong_uv(dirs: torch.Tensor) -> torch.Tensor:
         tensor([[0.5000, 0.5000],
                 [0.5000, 0.0000]])
     """
-    _check_last_dim("dirs", dirs, 3)
+    check_tensor("dirs", dirs)
+    check_shape("dirs", dirs, ("*", 3))
     a, b = _angles(*dirs.unbind(-1))
     return torch.stack([0.5 + a / (2.0 * math.pi), b / math.pi], dim=-1)
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ._checks import check_choice, check_shape
+from .checks import check_choice, check_shape
 from .color import srgb_to_linear
 
 MESH_EXTENSIONS = (".glb", ".gltf", ".obj", ".ply", ".stl")

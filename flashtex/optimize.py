@@ -30,6 +30,7 @@ import torch.nn.functional as F
 
 from . import draws
 from .cameras import Cameras, orbit_tensors
+from .checks import check_shape
 from .devices import concrete
 from .render import RenderMesh, Surface, surface
 from .sampling import SurfaceSampler
@@ -168,8 +169,7 @@ class ReconstructionTerm:
     name = "recon"
 
     def __init__(self, references: torch.Tensor, cameras: Cameras, light) -> None:
-        if references.dim() != 4 or references.shape[-1] != 3:
-            raise ValueError(f"references must have shape (N, H, W, 3). Got {tuple(references.shape)}")
+        check_shape("references", references, ("N", "H", "W", 3))
         if references.shape[0] != len(cameras):
             raise ValueError(
                 f"got {references.shape[0]} reference views for {len(cameras)} cameras; they must match "

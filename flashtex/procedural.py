@@ -10,7 +10,7 @@ import math
 
 import torch
 
-from ._checks import check_choice
+from .checks import check_choice
 
 PATTERNS = ("position", "checker", "stripes")
 

@@ -38,8 +38,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from ._checks import check_finite, check_range, check_shape
 from .cameras import Cameras
+from .checks import check_finite, check_range, check_shape
 
 BACKENDS = ("auto", "nvdiffrast", "embree", "torch")
 NEAR_DEPTH = 1e-3

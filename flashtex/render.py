@@ -16,8 +16,8 @@ from dataclasses import dataclass, fields
 import torch
 import torch.nn.functional as F
 
-from ._checks import check_choice
 from .cameras import Cameras
+from .checks import check_choice, check_same_device, check_shape
 from .devices import concrete
 from .mesh import Mesh, vertex_normals
 from .raster import Visibility, check_mesh, downsample, interpolate, rasterize
@@ -61,10 +61,8 @@ class RenderMesh:
             t = getattr(self, name)
             if t is None:
                 continue
-            if tuple(t.shape) != (n, width):
-                raise ValueError(f"{name} must have shape ({n}, {width}). Got {tuple(t.shape)}")
-            if t.device != self.v_pos.device:
-                raise ValueError(f"{name} is on {t.device} but v_pos on {self.v_pos.device}")
+            check_shape(name, t, (n, width))
+            check_same_device(name, t, "v_pos", self.v_pos)
 
     @property
     def device(self) -> torch.device:

@@ -26,8 +26,8 @@ import torch
 import torch.nn.functional as F
 
 from . import draws
-from ._checks import check_choice
 from .cameras import Cameras, canonical_cameras, sample_cameras
+from .checks import check_choice
 from .optimize import Schedule, StepContext, render_field
 from .render import CONDITION_MODES, condition_image, surface
 from .turntable import linear_to_display

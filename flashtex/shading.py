@@ -25,6 +25,7 @@ import math
 
 import torch
 
+from .checks import check_broadcast_inputs
 from .envlight import MIN_ROUGHNESS, EnvironmentLight
 from .ggx import (
     fg_lookup,
@@ -103,7 +104,7 @@ def shade(
         >>> shade(n, n, torch.ones(1, 3), torch.zeros(1, 1), torch.ones(1, 1), light).shape
         torch.Size([1, 3])
     """
-    _check_inputs(
+    check_broadcast_inputs(
         normal=(normal, 3),
         view_dir=(view_dir, 3),
         albedo=(albedo, 3),
@@ -136,7 +137,7 @@ def brdf_ggx(
     Returns:
         (..., 3) BRDF value in 1/sr; 0 where ``n.l <= 0`` or ``n.v <= 0``.
     """
-    _check_inputs(
+    check_broadcast_inputs(
         n=(n, 3), v=(v, 3), l=(l, 3), albedo=(albedo, 3), metallic=(metallic, 1), roughness=(roughness, 1)
     )
     n_dot_l, n_dot_v = dot(n, l), dot(n, v)
@@ -184,7 +185,7 @@ def shade_monte_carlo(
     Returns:
         (..., 3) linear radiance (the broadcast shape), without gradients.
     """
-    _check_inputs(
+    check_broadcast_inputs(
         normal=(normal, 3),
         view_dir=(view_dir, 3),
         albedo=(albedo, 3),
@@ -286,22 +287,8 @@ def perturb_normal(normal: torch.Tensor, tangent: torch.Tensor, ts_normal: torch
         (..., 3) unit ``normalize(x T + y B + z N)`` with ``B = cross(N, T.xyz) * w``; zero where
         all three are zero (background pixels).
     """
-    _check_inputs(normal=(normal, 3), tangent=(tangent, 4), ts_normal=(ts_normal, 3))
+    check_broadcast_inputs(normal=(normal, 3), tangent=(tangent, 4), ts_normal=(ts_normal, 3))
     t = tangent[..., :3]
     normal, t = torch.broadcast_tensors(normal, t)
     b = torch.linalg.cross(normal, t, dim=-1) * tangent[..., 3:]
     return safe_normalize(ts_normal[..., 0:1] * t + ts_normal[..., 1:2] * b + ts_normal[..., 2:3] * normal)
-
-
-def _check_inputs(**tensors: tuple[torch.Tensor, int]) -> None:
-    """Each ``name=(tensor, channels)``: a tensor with that last axis; leading shapes broadcast."""
-    for name, (x, c) in tensors.items():
-        if not isinstance(x, torch.Tensor):
-            raise TypeError(f"{name} must be a torch.Tensor. Got {type(x).__name__}")
-        if x.dim() < 1 or x.shape[-1] != c:
-            raise ValueError(f"{name} must have shape (..., {c}). Got {tuple(x.shape)}")
-    try:
-        torch.broadcast_shapes(*(x.shape[:-1] for x, _ in tensors.values()))
-    except RuntimeError:
-        shapes = ", ".join(f"{k} {tuple(x.shape)}" for k, (x, _) in tensors.items())
-        raise ValueError(f"leading dimensions must broadcast. Got {shapes}") from None

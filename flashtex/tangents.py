@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._checks import check_shape
+from .checks import check_shape
 
 
 def vertex_tangents(v_pos: np.ndarray, v_nrm: np.ndarray, v_uv: np.ndarray, t_idx: np.ndarray) -> np.ndarray:

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import torch
 
-from ._checks import check_choice
 from .cameras import orbit_cameras
+from .checks import check_choice
 from .color import linear_to_srgb_torch
 from .field import field_on
 from .raster import downsample

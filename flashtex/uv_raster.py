@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._checks import check_range, check_shape
+from .checks import check_range, check_shape
 
 
 @dataclass(frozen=True)

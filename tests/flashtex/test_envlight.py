@@ -215,7 +215,7 @@ def test_lookup_errors(studio):
         studio.radiance(torch.zeros(5, 2))
     with pytest.raises(ValueError, match=r"roughness must have shape \(\.\.\., 1\). Got \(5, 3\)"):
         studio.specular(torch.zeros(5, 3), torch.zeros(5, 3))
-    with pytest.raises(ValueError, match="normals is on meta but the light is on cpu; use light.to"):
+    with pytest.raises(ValueError, match="normals is on meta but the light is on cpu; move one with .to"):
         studio.diffuse(torch.zeros(5, 3, device="meta"))
 
 
