@@ -72,7 +72,7 @@ def ensure_uv(mesh: Mesh, mode: str = "auto", resolution: int = 2048, faces_per_
     usable = mesh.v_uv is not None and uv_layout_is_usable(mesh.v_uv, mesh.t_pos_idx)
     if mode == "never" and not usable:
         why = "has no UVs" if mesh.v_uv is None else "has UVs outside [0, 1] or overlapping"
-        raise ValueError(f"the mesh {why}; set unwrap to 'auto' or 'always'")
+        raise ValueError(f"the mesh {why}; use mode='auto' or 'always' to unwrap it")
     if usable and mode != "always":
         return mesh
     return unwrap_uv(
@@ -158,7 +158,7 @@ def maps_from_mesh(mesh: Mesh, max_resolution: int = 4096, device: torch.device 
     if mesh.v_uv is None or mesh.texture is None:
         raise ValueError(
             f"{mesh.name!r} has no UV-mapped base-colour texture; load a textured GLB/glTF/OBJ "
-            "(e.g. a GLB written by ExportGLB), or texture it first"
+            "(e.g. one written by flashtex.gltf.write_glb), or texture it first"
         )
     res = min(max(mesh.texture.shape[:2]), max_resolution)
 

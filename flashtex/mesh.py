@@ -228,7 +228,7 @@ def load_mesh(
     if num_faces > max_faces:
         raise MeshError(
             f"{os.path.basename(path)!r} has {num_faces} triangles, over the limit of {max_faces}; "
-            "decimate the mesh or raise the face limit"
+            "decimate the mesh or raise max_faces"
         )
     uvs = [_part_uv(g) for g in parts]
     keep_uv = all(uv is not None for uv in uvs)

@@ -173,7 +173,7 @@ class ReconstructionTerm:
         if references.shape[0] != len(cameras):
             raise ValueError(
                 f"got {references.shape[0]} reference views for {len(cameras)} cameras; they must match "
-                "(split a 2x2 sheet into 4 views with GridSplit)"
+                "(split a 2x2 sheet into 4 views with flashtex.grid.split_grid)"
             )
         self.references = references.float().clamp(0, 1)
         self.cameras = cameras.to("cpu")

@@ -84,7 +84,7 @@ def test_ensure_uv_modes(torus):
     assert ensure_uv(torus, "auto") is torus  # its UVs are usable: kept
     assert ensure_uv(torus, "always", resolution=512) is not torus
     bare = Mesh(torus.v_pos, torus.t_pos_idx, None, torus.to_world)
-    with pytest.raises(ValueError, match="has no UVs; set unwrap to 'auto' or 'always'"):
+    with pytest.raises(ValueError, match="has no UVs; use mode='auto' or 'always' to unwrap it"):
         ensure_uv(bare, "never")
     with pytest.raises(ValueError, match="mode must be one of"):
         ensure_uv(torus, "sometimes")
