@@ -27,6 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from flashtex.bake import TextureMaps, bake_field, ensure_uv, fill_gutters, surface_points  # noqa: E402
 from flashtex.cameras import canonical_cameras, orbit_cameras  # noqa: E402
+from flashtex.color import linear_to_display  # noqa: E402
 from flashtex.demo import reference_views  # noqa: E402
 from flashtex.environments import outdoor_environment, studio_environment  # noqa: E402
 from flashtex.envlight import EnvironmentLight  # noqa: E402
@@ -38,7 +39,6 @@ from flashtex.procedural import ProceduralField  # noqa: E402
 from flashtex.raster import rasterize  # noqa: E402
 from flashtex.render import RenderMesh, material_from_field, material_from_maps, shade_surface, surface  # noqa: E402
 from flashtex.samples import vase_mesh  # noqa: E402
-from flashtex.turntable import linear_to_display  # noqa: E402
 from flashtex.uv_raster import rasterize_uv  # noqa: E402
 
 

@@ -61,6 +61,7 @@ import flashtex.render as render_module  # noqa: E402
 import flashtex.sds as sds_module  # noqa: E402
 from flashtex.bake import BakedMesh, bake_field, ensure_uv  # noqa: E402
 from flashtex.cameras import canonical_cameras  # noqa: E402
+from flashtex.color import linear_to_display  # noqa: E402
 from flashtex.environments import studio_environment  # noqa: E402
 from flashtex.envlight import EnvironmentLight  # noqa: E402
 from flashtex.field import field_on  # noqa: E402
@@ -74,7 +75,6 @@ from flashtex.render import RenderMesh, material_from_field, render_light_condit
 from flashtex.samples import vase_mesh  # noqa: E402
 from flashtex.sds import SDSConfig  # noqa: E402
 from flashtex.stage2 import train_texture  # noqa: E402
-from flashtex.turntable import linear_to_display  # noqa: E402
 
 FULL = {
     "torus_sections": (224, 224),  # 2 * 224 * 224 = 100,352 faces

@@ -14,6 +14,7 @@ import torch
 
 from .bake import BakedMesh, bake_field, ensure_uv
 from .cameras import canonical_cameras
+from .color import linear_to_display
 from .environments import outdoor_environment, studio_environment
 from .envlight import EnvironmentLight
 from .gltf import write_glb
@@ -24,7 +25,7 @@ from .procedural import ProceduralField
 from .render import RenderMesh, material_from_field, material_from_maps, shade_surface, surface
 from .samples import vase_mesh
 from .stage2 import train_texture
-from .turntable import linear_to_display, render_turntable
+from .turntable import render_turntable
 
 
 def reference_views(mesh: RenderMesh, field, cameras, light, resolution: int) -> torch.Tensor:

@@ -31,11 +31,11 @@ import torch.nn.functional as F
 from . import draws
 from .cameras import Cameras, orbit_tensors
 from .checks import check_shape
+from .color import linear_to_display
 from .devices import concrete
 from .render import RenderMesh, Surface, surface
 from .sampling import SurfaceSampler
 from .shading import perturb_normal, shade
-from .turntable import linear_to_display
 
 
 @dataclass(frozen=True)

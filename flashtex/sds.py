@@ -28,9 +28,9 @@ import torch.nn.functional as F
 from . import draws
 from .cameras import Cameras, canonical_cameras, sample_cameras
 from .checks import check_choice
+from .color import linear_to_display
 from .optimize import Schedule, StepContext, render_field
 from .render import CONDITION_MODES, condition_image, surface
-from .turntable import linear_to_display
 
 SHADINGS = ("pbr", "albedo")
 VIEW_NAMES = ("front", "side", "back")

@@ -6,17 +6,12 @@ import torch
 
 from .cameras import orbit_cameras
 from .checks import check_choice
-from .color import linear_to_srgb_torch
+from .color import linear_to_display
 from .field import field_on
 from .raster import downsample
 from .render import RenderMesh, material_from_field, material_from_maps, shade_surface, surface
 
 ORBITS = ("light", "camera", "both")
-
-
-def linear_to_display(rgb: torch.Tensor, exposure: float = 1.0) -> torch.Tensor:
-    """Linear HDR -> display sRGB in [0, 1] (exposure, clamp, sRGB transfer)."""
-    return linear_to_srgb_torch(rgb * exposure)
 
 
 def render_turntable(
