@@ -15,7 +15,7 @@ import torch
 from .bake import BakedMesh, bake_field, ensure_uv
 from .cameras import canonical_cameras
 from .color import linear_to_display
-from .environments import outdoor_environment, studio_environment
+from .environments import default_light, outdoor_environment
 from .envlight import EnvironmentLight
 from .gltf import write_glb
 from .hashgrid import HashGridConfig, HashGridField
@@ -54,7 +54,7 @@ def run_demo(
     t0 = time.perf_counter()
     mesh = ensure_uv(mesh or vase_mesh(), "auto", texture_size)
     rm = RenderMesh.from_mesh(mesh, device)
-    light = EnvironmentLight(studio_environment()).to(device)
+    light = default_light().to(device)
     cams = canonical_cameras()
     truth = ProceduralField("stripes", frequency=5.0, roughness=0.35, metallic=0.0)
     refs = reference_views(rm, truth, cams, light, resolution)

@@ -7,6 +7,7 @@ are converted to linear on load; float files (HDR, EXR) are taken as linear.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from pathlib import Path
@@ -15,6 +16,7 @@ import numpy as np
 import torch
 
 from .color import srgb_to_linear
+from .envlight import EnvironmentLight
 from .latlong import latlong_solid_angle, latlong_to_dir
 
 # ----------------------------------------------------------------------------- procedural maps
@@ -66,6 +68,24 @@ def studio_environment(height: int = 256) -> torch.Tensor:
     image = image + 0.24 * _blob(dirs, omega, (-0.8, 0.05, 0.6), 12.0) * _rgb(0.92, 0.96, 1.0)  # fill
     image = image + 0.45 * _blob(dirs, omega, (-0.3, 0.55, -0.8), 60.0) * _rgb(1.0, 1.0, 1.0)  # rim
     return image.to(torch.float32)
+
+
+@functools.lru_cache(maxsize=1)
+def default_light() -> EnvironmentLight:
+    """The light used when none is given: :func:`studio_environment` at its default size,
+    prefiltered once per process and shared (on the CPU; ``.to(device)`` returns a moved copy).
+
+    The same object comes back on every call, so treat it as read-only: :class:`EnvironmentLight`'s
+    ``rotated``, ``scaled`` and ``to`` return new lights and never change this one.
+
+    Example:
+        >>> default_light() is default_light()
+        True
+    """
+    # Cached across calls: made outside inference mode, or a later autograd use would fail
+    # (ComfyUI runs every node under torch.inference_mode()).
+    with torch.inference_mode(False):
+        return EnvironmentLight(studio_environment())
 
 
 def outdoor_environment(height: int = 256) -> torch.Tensor:

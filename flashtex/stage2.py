@@ -17,7 +17,7 @@ from collections.abc import Callable
 import torch
 
 from .cameras import Cameras, canonical_cameras
-from .environments import studio_environment
+from .environments import default_light
 from .envlight import EnvironmentLight
 from .mesh import Mesh
 from .optimize import (
@@ -81,7 +81,7 @@ def train_texture(
         raise ValueError(f"preview_every must be >= 1. Got {preview_every}")
     config = config or OptimizeConfig()
     cameras = cameras if cameras is not None else canonical_cameras()
-    light = (light if light is not None else EnvironmentLight(studio_environment())).to(device)
+    light = (light if light is not None else default_light()).to(device)
     rm = mesh.to(device) if isinstance(mesh, RenderMesh) else RenderMesh.from_mesh(mesh, device)
     terms: list = [ReconstructionTerm(references.to(device), cameras, light), AlbedoSmoothnessTerm(rm)]
     if guidance is not None:

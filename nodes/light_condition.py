@@ -5,8 +5,7 @@ from __future__ import annotations
 from comfy_api.latest import io
 
 from ..flashtex.cameras import canonical_cameras
-from ..flashtex.environments import studio_environment
-from ..flashtex.envlight import EnvironmentLight
+from ..flashtex.environments import default_light
 from ..flashtex.grid import combine_grid
 from ..flashtex.render import CONDITION_MODES, RenderMesh, render_light_condition
 from ._common import CATEGORY, LIGHT, MESH, VIEWS, keep_device, node_errors, work_device
@@ -69,7 +68,7 @@ class RenderLightCondition(io.ComfyNode):
         cls, mesh, mode: str, tile_size: int, grid_rows: int, supersample: int, light=None, views=None
     ) -> io.NodeOutput:
         with node_errors(NAME), work_device() as device:
-            light = light if light is not None else EnvironmentLight(studio_environment())
+            light = light if light is not None else default_light()
             views = views if views is not None else canonical_cameras()
             if len(views) % grid_rows:
                 raise ValueError(

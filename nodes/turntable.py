@@ -4,8 +4,7 @@ from __future__ import annotations
 
 from comfy_api.latest import io
 
-from ..flashtex.environments import studio_environment
-from ..flashtex.envlight import EnvironmentLight
+from ..flashtex.environments import default_light
 from ..flashtex.render import RenderMesh
 from ..flashtex.turntable import ORBITS, render_turntable
 from ._common import BAKED, CATEGORY, LIGHT, MESH, TEXTURE, keep_device, node_errors, progress, work_device
@@ -61,7 +60,7 @@ class RenderTurntable(io.ComfyNode):
         with node_errors(NAME), work_device() as device:
             if baked is None and (mesh is None or texture is None):
                 raise ValueError("connect either baked, or both mesh and texture")
-            light = light if light is not None else EnvironmentLight(studio_environment())
+            light = light if light is not None else default_light()
             source = baked.mesh if baked is not None else mesh
             images = render_turntable(
                 RenderMesh.from_mesh(source, device),

@@ -398,3 +398,29 @@ def test_doctests():
 
     for module in (flashtex.latlong, flashtex.ggx, flashtex.envlight, flashtex.environments):
         assert doctest.testmod(module).failed == 0, module.__name__
+
+
+def test_default_light_is_built_once_and_equals_a_fresh_studio_light():
+    from flashtex.environments import default_light
+
+    light = default_light()
+    assert default_light() is light
+    assert light.device == torch.device("cpu")
+    fresh = EnvironmentLight(studio_environment())
+    assert (light.intensity, light.rotation_deg) == (fresh.intensity, fresh.rotation_deg)
+    for name in ("_radiance", "_irradiance", "_specular"):
+        assert torch.equal(getattr(light, name), getattr(fresh, name)), name
+    # Moving, turning or scaling it gives new lights; the cached one stays as it was.
+    assert light.to("cpu") is not light and light.rotated(30.0).rotation_deg == 30.0
+    assert light.rotation_deg == 0.0 and light.scaled(2.0) is not light and light.intensity == 1.0
+
+
+def test_default_light_made_in_inference_mode_still_trains():
+    from flashtex.environments import default_light
+
+    default_light.cache_clear()
+    with torch.inference_mode():
+        default_light()
+    normals = torch.tensor([[0.0, 1.0, 0.0]], requires_grad=True)
+    default_light().diffuse(normals).sum().backward()
+    assert normals.grad is not None and bool(torch.isfinite(normals.grad).all())
