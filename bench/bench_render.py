@@ -64,7 +64,7 @@ def main() -> None:
     print(f"{'backend':10s} {'visibility':>10s} {'surface':>9s} {'sheet total':>12s} {'Mrays/s':>8s}")
     for backend in [b for b in available_backends() if b != "nvdiffrast"]:
         vis_s = median_time(
-            lambda b=backend: rasterize(rm.v_pos, rm.t_idx, cams, 512, 512, backend=b), args.repeats
+            lambda b=backend: rasterize(rm.v_pos, rm.t_pos_idx, cams, 512, 512, backend=b), args.repeats
         )
         surf_s = median_time(lambda b=backend: surface(rm, cams, 512, 512, b), args.repeats)
         total_s = median_time(

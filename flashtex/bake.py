@@ -182,10 +182,12 @@ def maps_from_mesh(mesh: Mesh, max_resolution: int = 4096, device: torch.device 
     return BakedMesh(mesh, TextureMaps(albedo, rm[..., :1], rm[..., 1:], normal, coverage))
 
 
-def surface_points(v_pos: np.ndarray, t_idx: np.ndarray, face: np.ndarray, bary: np.ndarray) -> np.ndarray:
+def surface_points(
+    v_pos: np.ndarray, t_pos_idx: np.ndarray, face: np.ndarray, bary: np.ndarray
+) -> np.ndarray:
     """Interpolate positions: (N,) faces and (N, 3) barycentrics -> (N, 3) float32 points."""
     check_shape("bary", bary, (face.shape[0], 3))
-    corners = v_pos[t_idx[face]]  # (N, 3 corners, 3 xyz)
+    corners = v_pos[t_pos_idx[face]]  # (N, 3 corners, 3 xyz)
     return np.einsum("nk,nkc->nc", bary, corners).astype(np.float32)
 
 

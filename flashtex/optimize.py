@@ -217,7 +217,7 @@ class AlbedoSmoothnessTerm:
     name = "reg"
 
     def __init__(self, mesh: RenderMesh) -> None:
-        self.sampler = SurfaceSampler(mesh.v_pos, mesh.t_idx)
+        self.sampler = SurfaceSampler(mesh.v_pos, mesh.t_pos_idx)
 
     def __call__(self, ctx: StepContext) -> torch.Tensor | None:
         cfg = ctx.config

@@ -6,9 +6,9 @@ Conventions (those of :mod:`flashtex.cameras`, pinned by ``tests/flashtex/test_r
   column j) is sampled at its centre ``(j + 0.5, i + 0.5)``, exactly where :meth:`Cameras.rays`
   shoots and where :meth:`Cameras.project` lands. One sample per pixel: for anti-aliasing render
   at ``s`` times the resolution, shade, then :func:`downsample` by ``s``.
-* ``face`` is the triangle index into ``t_idx`` (-1 where no surface); ``bary`` are the
+* ``face`` is the triangle index into ``t_pos_idx`` (-1 where no surface); ``bary`` are the
   perspective-correct barycentrics of the surface point, the weights of the triangle's vertices
-  ``t_idx[face, 0..2]`` in that order (what :func:`interpolate` uses); ``depth`` is the distance
+  ``t_pos_idx[face, 0..2]`` in that order (what :func:`interpolate` uses); ``depth`` is the distance
   along the camera's viewing axis, ``-z`` in camera space (not the distance along the ray).
 * Back faces are not culled: meshes may be open or have inverted winding, and the nearest
   surface wins whatever its orientation.
@@ -85,7 +85,7 @@ def available_backends() -> list[str]:
 
 def rasterize(
     v_pos: torch.Tensor,
-    t_idx: torch.Tensor,
+    t_pos_idx: torch.Tensor,
     cameras: Cameras,
     height: int,
     width: int,
@@ -96,7 +96,7 @@ def rasterize(
 
     Args:
         v_pos: (V, 3) float world vertex positions (float32 is used), finite.
-        t_idx: (F, 3) integer vertex indices per triangle, in [0, V). Winding does not matter.
+        t_pos_idx: (F, 3) integer vertex indices per triangle, in [0, V). Winding does not matter.
         cameras: N cameras (:class:`flashtex.cameras.Cameras`), on any device.
         height, width: image size in pixels, in [1, 16384].
         backend: one of ``"auto"``, ``"nvdiffrast"``, ``"embree"``, ``"torch"``. ``"auto"``
@@ -111,7 +111,7 @@ def rasterize(
         backend drops a triangle for a camera when a vertex is nearer than :data:`NEAR_DEPTH`.
 
     Raises:
-        TypeError: if ``v_pos`` is not floating point, ``t_idx`` not integer, or ``cameras`` not
+        TypeError: if ``v_pos`` is not floating point, ``t_pos_idx`` not integer, or ``cameras`` not
             :class:`Cameras`.
         ValueError: on wrong shapes, indices out of range, NaN positions, a size out of range,
             an unknown backend, or a backend that cannot run here.
@@ -124,7 +124,7 @@ def rasterize(
         (torch.Size([1, 8, 8]), 0, 5.0)
     """
     if validate:
-        check_mesh(v_pos, t_idx)
+        check_mesh(v_pos, t_pos_idx)
     if not isinstance(cameras, Cameras):
         raise TypeError(f"cameras must be a flashtex.cameras.Cameras. Got {type(cameras).__name__}")
     check_range("height", height, 1, MAX_RESOLUTION)
@@ -132,22 +132,22 @@ def rasterize(
     height, width = int(height), int(width)
     chosen = _choose_backend(backend, v_pos.device)
     v_pos = v_pos.detach().to(torch.float32)
-    t_idx = t_idx.detach().to(torch.int64)
+    t_pos_idx = t_pos_idx.detach().to(torch.int64)
     if chosen == "nvdiffrast":
-        return _rasterize_nvdiffrast(v_pos, t_idx, cameras, height, width)
+        return _rasterize_nvdiffrast(v_pos, t_pos_idx, cameras, height, width)
     if chosen == "embree":
-        return _rasterize_embree(v_pos, t_idx, cameras, height, width)
-    return _rasterize_torch(v_pos, t_idx, cameras, height, width)
+        return _rasterize_embree(v_pos, t_pos_idx, cameras, height, width)
+    return _rasterize_torch(v_pos, t_pos_idx, cameras, height, width)
 
 
-def interpolate(attr: torch.Tensor, t_idx: torch.Tensor, vis: Visibility) -> torch.Tensor:
-    """Interpolate per-vertex attributes at every pixel: ``sum_k bary_k * attr[t_idx[face, k]]``.
+def interpolate(attr: torch.Tensor, t_pos_idx: torch.Tensor, vis: Visibility) -> torch.Tensor:
+    """Interpolate per-vertex attributes at every pixel: ``sum_k bary_k * attr[t_pos_idx[face, k]]``.
 
     Differentiable with respect to ``attr`` (a gather and a weighted sum); the background is 0.
 
     Args:
         attr: (V, C) float per-vertex attribute (positions, normals, UVs, ...).
-        t_idx: (F, 3) integer indices, the ones ``vis`` was rasterised with.
+        t_pos_idx: (F, 3) integer indices, the ones ``vis`` was rasterised with.
         vis: the :class:`Visibility` of N views.
 
     Returns:
@@ -163,10 +163,10 @@ def interpolate(attr: torch.Tensor, t_idx: torch.Tensor, vis: Visibility) -> tor
         tensor([[[[5.]]]])
     """
     check_shape("attr", attr, ("V", "C"))
-    check_shape("t_idx", t_idx, ("F", 3))
+    check_shape("t_pos_idx", t_pos_idx, ("F", 3))
     check_shape("vis.bary", vis.bary, (*vis.face.shape, 3))
     mask = vis.mask()
-    corner = t_idx.to(device=vis.face.device, dtype=torch.int64)[vis.face.clamp(min=0)]  # (N,H,W,3)
+    corner = t_pos_idx.to(device=vis.face.device, dtype=torch.int64)[vis.face.clamp(min=0)]  # (N,H,W,3)
     values = attr.to(vis.face.device)[corner]  # (N, H, W, 3, C)
     out = (vis.bary.to(attr.dtype)[..., None] * values).sum(dim=-2)
     return torch.where(mask[..., None], out, torch.zeros((), dtype=out.dtype, device=out.device))
@@ -208,24 +208,24 @@ def downsample(image: torch.Tensor, factor: int) -> torch.Tensor:
 # Checks and dispatch
 
 
-def check_mesh(v_pos: torch.Tensor, t_idx: torch.Tensor) -> None:
-    """Check ``v_pos`` (V, 3) float, finite, and ``t_idx`` (F, 3) integer indices in [0, V).
+def check_mesh(v_pos: torch.Tensor, t_pos_idx: torch.Tensor) -> None:
+    """Check ``v_pos`` (V, 3) float, finite, and ``t_pos_idx`` (F, 3) integer indices in [0, V).
 
     Raises:
         TypeError: a wrong dtype. ValueError: a wrong shape, NaN/inf, or indices out of range.
     """
     check_shape("v_pos", v_pos, ("V", 3))
-    check_shape("t_idx", t_idx, ("F", 3))
+    check_shape("t_pos_idx", t_pos_idx, ("F", 3))
     if not v_pos.is_floating_point():
         raise TypeError(f"v_pos must be a float tensor. Got {v_pos.dtype}")
-    if t_idx.is_floating_point() or t_idx.is_complex() or t_idx.dtype == torch.bool:
-        raise TypeError(f"t_idx must be an integer tensor. Got {t_idx.dtype}")
+    if t_pos_idx.is_floating_point() or t_pos_idx.is_complex() or t_pos_idx.dtype == torch.bool:
+        raise TypeError(f"t_pos_idx must be an integer tensor. Got {t_pos_idx.dtype}")
     check_finite("v_pos", v_pos)
-    if t_idx.numel():
-        lo, hi = torch.stack([t_idx.min(), t_idx.max()]).tolist()  # one read-back
+    if t_pos_idx.numel():
+        lo, hi = torch.stack([t_pos_idx.min(), t_pos_idx.max()]).tolist()  # one read-back
         if lo < 0 or hi >= v_pos.shape[0]:
             raise ValueError(
-                f"t_idx must index the {v_pos.shape[0]} vertices of v_pos. Got indices in [{lo}, {hi}]"
+                f"t_pos_idx must index the {v_pos.shape[0]} vertices of v_pos. Got indices in [{lo}, {hi}]"
             )
 
 
@@ -281,7 +281,7 @@ def _empty_visibility(n: int, height: int, width: int, device: torch.device) -> 
 
 def _rasterize_torch(
     v_pos: torch.Tensor,
-    t_idx: torch.Tensor,
+    t_pos_idx: torch.Tensor,
     cameras: Cameras,
     height: int,
     width: int,
@@ -291,18 +291,18 @@ def _rasterize_torch(
     device = v_pos.device
     cams = cameras.to(device, torch.float64)
     face, bary, depth = _empty_visibility(len(cams), height, width, device)
-    if t_idx.shape[0] == 0:
+    if t_pos_idx.shape[0] == 0:
         return Visibility(face, bary, depth)
     xy, z = cams.project(v_pos.double(), height, width)  # float64: per-vertex work, cheap
     for n in range(len(cams)):
-        _raster_view(xy[n], z[n], t_idx, face[n], bary[n], depth[n], max_candidates)
+        _raster_view(xy[n], z[n], t_pos_idx, face[n], bary[n], depth[n], max_candidates)
     return Visibility(face, bary, depth)
 
 
 def _raster_view(
     xy: torch.Tensor,
     z: torch.Tensor,
-    t_idx: torch.Tensor,
+    t_pos_idx: torch.Tensor,
     face_out: torch.Tensor,
     bary_out: torch.Tensor,
     depth_out: torch.Tensor,
@@ -318,8 +318,8 @@ def _raster_view(
     """
     device = xy.device
     height, width = face_out.shape
-    n_faces = t_idx.shape[0]
-    flat = t_idx.reshape(-1)
+    n_faces = t_pos_idx.shape[0]
+    flat = t_pos_idx.reshape(-1)
     tri_xy = xy.index_select(0, flat).reshape(n_faces, 3, 2)
     tri_z = z.index_select(0, flat).reshape(n_faces, 3)
     p0, p1, p2 = tri_xy.unbind(dim=1)
@@ -447,7 +447,7 @@ class MeshRaycaster:
 
     Args:
         v_pos: (V, 3) float vertex positions (tensor or array).
-        t_idx: (F, 3) integer vertex indices.
+        t_pos_idx: (F, 3) integer vertex indices.
 
     Raises:
         ValueError: if embreex is not installed, or on wrong shapes.
@@ -457,18 +457,18 @@ class MeshRaycaster:
     _cache: OrderedDict = OrderedDict()
     _lock = threading.Lock()
 
-    def __init__(self, v_pos, t_idx) -> None:
+    def __init__(self, v_pos, t_pos_idx) -> None:
         check_shape("v_pos", v_pos, ("V", 3))
-        check_shape("t_idx", t_idx, ("F", 3))
+        check_shape("t_pos_idx", t_pos_idx, ("F", 3))
         if not _embree_importable():
             raise ValueError("MeshRaycaster needs the embreex package (pip install embreex)")
         import trimesh
         from trimesh.ray.ray_pyembree import RayMeshIntersector
 
         self.v_pos = _as_numpy(v_pos, np.float64)
-        self.t_idx = _as_numpy(t_idx, np.int64)
-        self._mesh = trimesh.Trimesh(self.v_pos, self.t_idx, process=False, validate=False)
-        self._triangles = self.v_pos[self.t_idx]  # (F, 3, 3)
+        self.t_pos_idx = _as_numpy(t_pos_idx, np.int64)
+        self._mesh = trimesh.Trimesh(self.v_pos, self.t_pos_idx, process=False, validate=False)
+        self._triangles = self.v_pos[self.t_pos_idx]  # (F, 3, 3)
         self._intersector = RayMeshIntersector(self._mesh)
         # Hit locations use the face planes: compute them now, with the BVH, not on first use.
         _ = self._mesh.face_normals, self._mesh.triangles
@@ -476,15 +476,15 @@ class MeshRaycaster:
         self._intersector.intersects_first(np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]]))
 
     @classmethod
-    def cached(cls, v_pos, t_idx) -> MeshRaycaster:
+    def cached(cls, v_pos, t_pos_idx) -> MeshRaycaster:
         """The raycaster of this mesh from a small LRU cache keyed by content, built on a miss."""
-        key = _fingerprint(_as_numpy(v_pos, np.float32), _as_numpy(t_idx, np.int64))
+        key = _fingerprint(_as_numpy(v_pos, np.float32), _as_numpy(t_pos_idx, np.int64))
         with cls._lock:
             found = cls._cache.get(key)
             if found is not None:
                 cls._cache.move_to_end(key)
                 return found
-        made = cls(v_pos, t_idx)
+        made = cls(v_pos, t_pos_idx)
         with cls._lock:
             cls._cache[key] = made
             while len(cls._cache) > cls.CACHE_SIZE:
@@ -528,17 +528,17 @@ def _as_numpy(x, dtype) -> np.ndarray:
     return np.ascontiguousarray(x, dtype=dtype)
 
 
-def _fingerprint(v_pos: np.ndarray, t_idx: np.ndarray) -> tuple:
+def _fingerprint(v_pos: np.ndarray, t_pos_idx: np.ndarray) -> tuple:
     digest = hashlib.blake2b(digest_size=16)
     digest.update(v_pos.tobytes())
-    digest.update(t_idx.tobytes())
-    return v_pos.shape, t_idx.shape, digest.hexdigest()
+    digest.update(t_pos_idx.tobytes())
+    return v_pos.shape, t_pos_idx.shape, digest.hexdigest()
 
 
 def _rasterize_embree(
-    v_pos: torch.Tensor, t_idx: torch.Tensor, cameras: Cameras, height: int, width: int
+    v_pos: torch.Tensor, t_pos_idx: torch.Tensor, cameras: Cameras, height: int, width: int
 ) -> Visibility:
-    caster = MeshRaycaster.cached(v_pos, t_idx)
+    caster = MeshRaycaster.cached(v_pos, t_pos_idx)
     cams = cameras.to("cpu", torch.float32)
     origins, directions = cams.rays(height, width)
     n = len(cams)
@@ -566,7 +566,7 @@ _NVDIFFRAST_CONTEXTS: dict = {}
 
 
 def _rasterize_nvdiffrast(
-    v_pos: torch.Tensor, t_idx: torch.Tensor, cameras: Cameras, height: int, width: int
+    v_pos: torch.Tensor, t_pos_idx: torch.Tensor, cameras: Cameras, height: int, width: int
 ) -> Visibility:
     """nvdiffrast's CUDA rasteriser with OpenGL clip coordinates built from the cameras.
 
@@ -594,7 +594,7 @@ def _rasterize_nvdiffrast(
     proj[:, 2, 3] = -2.0 * far * near / (far - near)
     proj[:, 3, 2] = -1.0
     clip = torch.einsum("nij,nvj->nvi", proj, v_cam).contiguous()
-    tri = t_idx.to(torch.int32).contiguous()
+    tri = t_pos_idx.to(torch.int32).contiguous()
     rast, _ = dr.rasterize(ctx, clip, tri, resolution=[height, width])
     rast = rast.flip(1)  # row 0 at the top
     face = rast[..., 3].round().to(torch.int64) - 1
@@ -604,6 +604,6 @@ def _rasterize_nvdiffrast(
     bary = bary / bary.sum(dim=-1, keepdim=True).clamp(min=1e-12)
     bary = torch.where(on[..., None], bary, 0.0)
     # Perspective-correct barycentrics interpolate camera depth exactly (it is affine on a face).
-    corner_d = torch.gather(d, 1, t_idx[face.clamp(min=0)].reshape(n, -1)).reshape(n, height, width, 3)
+    corner_d = torch.gather(d, 1, t_pos_idx[face.clamp(min=0)].reshape(n, -1)).reshape(n, height, width, 3)
     depth = torch.where(on, (bary * corner_d).sum(dim=-1), 0.0)
     return Visibility(face, bary.to(torch.float32), depth.to(torch.float32))

@@ -38,7 +38,7 @@ class RenderMesh:
     rendering it never reads values back from the device; :meth:`to` moves it without a check.
 
     Attributes:
-        v_pos: (V, 3) float32 normalised positions; t_idx: (F, 3) int64.
+        v_pos: (V, 3) float32 normalised positions; t_pos_idx: (F, 3) int64.
         v_nrm: (V, 3) float32 unit area-weighted vertex normals.
         v_uv: (V, 2) float32 glTF UVs or None; v_tan: (V, 4) float32 tangents or None.
         All on one device.
@@ -49,13 +49,13 @@ class RenderMesh:
     """
 
     v_pos: torch.Tensor
-    t_idx: torch.Tensor
+    t_pos_idx: torch.Tensor
     v_nrm: torch.Tensor
     v_uv: torch.Tensor | None = None
     v_tan: torch.Tensor | None = None
 
     def __post_init__(self) -> None:
-        check_mesh(self.v_pos, self.t_idx)
+        check_mesh(self.v_pos, self.t_pos_idx)
         n = self.v_pos.shape[0]
         for name, width in (("v_nrm", 3), ("v_uv", 2), ("v_tan", 4)):
             t = getattr(self, name)
@@ -132,18 +132,18 @@ def surface(mesh: RenderMesh, cameras: Cameras, height: int, width: int, backend
     made, so nothing is read back from the device here beyond the rasteriser's chunking.
     """
     cameras = cameras.to(mesh.device)
-    vis = rasterize(mesh.v_pos, mesh.t_idx, cameras, height, width, backend=backend, validate=False)
+    vis = rasterize(mesh.v_pos, mesh.t_pos_idx, cameras, height, width, backend=backend, validate=False)
     mask = vis.mask()
-    points = interpolate(mesh.v_pos, mesh.t_idx, vis)
-    normals = F.normalize(interpolate(mesh.v_nrm, mesh.t_idx, vis), dim=-1, eps=1e-12)
+    points = interpolate(mesh.v_pos, mesh.t_pos_idx, vis)
+    normals = F.normalize(interpolate(mesh.v_nrm, mesh.t_pos_idx, vis), dim=-1, eps=1e-12)
     view = F.normalize(cameras.eye[:, None, None, :] - points, dim=-1, eps=1e-12)
     # Two-sided shading: open meshes show their inside, which must not render black.
     facing = (normals * view).sum(-1, keepdim=True) < 0
     normals = torch.where(facing, -normals, normals)
     uv = tangents = None
     if mesh.v_uv is not None:
-        uv = interpolate(mesh.v_uv, mesh.t_idx, vis)
-        tangents = interpolate(mesh.v_tan, mesh.t_idx, vis)
+        uv = interpolate(mesh.v_uv, mesh.t_pos_idx, vis)
+        tangents = interpolate(mesh.v_tan, mesh.t_pos_idx, vis)
         # A flipped normal flips the frame's handedness too, so B = cross(N, T) w stays put.
         tangents = torch.cat(
             [tangents[..., :3], torch.where(facing, -tangents[..., 3:], tangents[..., 3:])], -1

@@ -14,7 +14,7 @@ class SurfaceSampler:
     moved to the mesh's device, where the points are made.
 
     Args:
-        v_pos: (V, 3) float positions; t_idx: (F, 3) int64 triangles, on one device.
+        v_pos: (V, 3) float positions; t_pos_idx: (F, 3) int64 triangles, on one device.
 
     Example:
         >>> s = SurfaceSampler(torch.eye(3), torch.tensor([[0, 1, 2]]))
@@ -23,11 +23,11 @@ class SurfaceSampler:
         True
     """
 
-    def __init__(self, v_pos: torch.Tensor, t_idx: torch.Tensor) -> None:
+    def __init__(self, v_pos: torch.Tensor, t_pos_idx: torch.Tensor) -> None:
         check_shape("v_pos", v_pos, ("V", 3))
-        check_shape("t_idx", t_idx, ("F", 3))
-        self.v_pos, self.t_idx = v_pos.float(), t_idx
-        tri = self.v_pos[t_idx]
+        check_shape("t_pos_idx", t_pos_idx, ("F", 3))
+        self.v_pos, self.t_pos_idx = v_pos.float(), t_pos_idx
+        tri = self.v_pos[t_pos_idx]
         area = torch.linalg.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0], dim=-1).norm(dim=-1)
         if not float(area.sum()) > 0:
             raise ValueError("the mesh has zero surface area")
@@ -46,4 +46,4 @@ class SurfaceSampler:
 
     def points(self, face: torch.Tensor, bary: torch.Tensor) -> torch.Tensor:
         """(n, 3) positions of the sampled points."""
-        return torch.einsum("nk,nkc->nc", bary, self.v_pos[self.t_idx[face]])
+        return torch.einsum("nk,nkc->nc", bary, self.v_pos[self.t_pos_idx[face]])

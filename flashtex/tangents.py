@@ -13,14 +13,16 @@ import numpy as np
 from .checks import check_shape
 
 
-def vertex_tangents(v_pos: np.ndarray, v_nrm: np.ndarray, v_uv: np.ndarray, t_idx: np.ndarray) -> np.ndarray:
+def vertex_tangents(
+    v_pos: np.ndarray, v_nrm: np.ndarray, v_uv: np.ndarray, t_pos_idx: np.ndarray
+) -> np.ndarray:
     """Tangents with handedness, accumulated per vertex from UV derivatives of its triangles.
 
     Args:
         v_pos: (V, 3) float positions.
         v_nrm: (V, 3) float unit normals.
         v_uv: (V, 2) float UVs, glTF convention.
-        t_idx: (F, 3) int indices into all three arrays.
+        t_pos_idx: (F, 3) int indices into all three arrays.
 
     Returns:
         (V, 4) float32: xyz unit, orthogonal to the normal; w in {-1, +1}. Where UVs are
@@ -29,9 +31,9 @@ def vertex_tangents(v_pos: np.ndarray, v_nrm: np.ndarray, v_uv: np.ndarray, t_id
     check_shape("v_pos", v_pos, ("V", 3))
     check_shape("v_nrm", v_nrm, (v_pos.shape[0], 3))
     check_shape("v_uv", v_uv, (v_pos.shape[0], 2))
-    check_shape("t_idx", t_idx, ("F", 3))
-    p = v_pos[t_idx].astype(np.float64)
-    uv = v_uv[t_idx].astype(np.float64)
+    check_shape("t_pos_idx", t_pos_idx, ("F", 3))
+    p = v_pos[t_pos_idx].astype(np.float64)
+    uv = v_uv[t_pos_idx].astype(np.float64)
     uv[..., 1] = -uv[..., 1]  # v up, so that B is the direction of increasing image "up"
     dp1, dp2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
     du1, dv1 = uv[:, 1, 0] - uv[:, 0, 0], uv[:, 1, 1] - uv[:, 0, 1]
@@ -45,8 +47,8 @@ def vertex_tangents(v_pos: np.ndarray, v_nrm: np.ndarray, v_uv: np.ndarray, t_id
     t_acc = np.zeros((len(v_pos), 3))
     b_acc = np.zeros((len(v_pos), 3))
     for k in range(3):
-        np.add.at(t_acc, t_idx[:, k], t_face)
-        np.add.at(b_acc, t_idx[:, k], b_face)
+        np.add.at(t_acc, t_pos_idx[:, k], t_face)
+        np.add.at(b_acc, t_pos_idx[:, k], b_face)
     n = v_nrm.astype(np.float64)
     t = t_acc - n * (t_acc * n).sum(axis=1, keepdims=True)
     length = np.linalg.norm(t, axis=1, keepdims=True)

@@ -30,15 +30,15 @@ def surface_colours(mesh: Mesh, face: torch.Tensor, bary: torch.Tensor) -> torch
     def table(x) -> torch.Tensor:
         return torch.from_numpy(x).to(device)
 
-    t_idx = table(mesh.t_pos_idx)[face]
+    t_pos_idx = table(mesh.t_pos_idx)[face]
     if mesh.texture is not None and mesh.v_uv is not None:
-        uv = torch.einsum("nk,nkc->nc", bary, table(mesh.v_uv).float()[t_idx])
+        uv = torch.einsum("nk,nkc->nc", bary, table(mesh.v_uv).float()[t_pos_idx])
         tex = table(mesh.texture).permute(2, 0, 1)[None]
         grid = (uv * 2 - 1)[None, :, None, :]  # grid_sample: -1 = left/top edge
         sampled = F.grid_sample(tex, grid, mode="bilinear", padding_mode="border", align_corners=False)
         return sampled[0, :, :, 0].T
     if mesh.v_color is not None:
-        return torch.einsum("nk,nkc->nc", bary, table(mesh.v_color).float()[t_idx])
+        return torch.einsum("nk,nkc->nc", bary, table(mesh.v_color).float()[t_pos_idx])
     raise ValueError("the mesh has no texture or vertex colours to start from")
 
 

@@ -84,12 +84,12 @@ def unwrap_uv(
     for size in _attempt_sizes(faces_per_part, mesh.num_faces):
         part = split_faces(centroids, size)
         try:
-            vmapping, t_idx, v_uv = _run_worker(mesh, part, resolution, padding, timeout_s)
+            vmapping, t_pos_idx, v_uv = _run_worker(mesh, part, resolution, padding, timeout_s)
         except UnwrapError as exc:
             errors.append(f"parts of {size} faces: {exc}")
             _log.warning("xatlas on %s, parts of %d faces: %s; retrying smaller", mesh.name, size, exc)
             continue
-        return mesh.with_uv(mesh.v_pos[vmapping], t_idx, v_uv, vmapping)
+        return mesh.with_uv(mesh.v_pos[vmapping], t_pos_idx, v_uv, vmapping)
     raise UnwrapError("xatlas failed on every attempt (" + "; ".join(errors) + ")")
 
 
@@ -126,4 +126,4 @@ def _run_worker(
         tail = proc.stderr.decode(errors="replace").strip().splitlines()[-1:] or [""]
         raise UnwrapError(f"{how} (exit code {proc.returncode}) {tail[0]}".strip())
     reply = np.load(io.BytesIO(proc.stdout))
-    return reply["vmapping"], reply["t_idx"], reply["v_uv"]
+    return reply["vmapping"], reply["t_pos_idx"], reply["v_uv"]

@@ -39,7 +39,7 @@ class UVRaster:
 
 
 def rasterize_uv(
-    v_uv: np.ndarray, t_idx: np.ndarray, resolution: int, max_candidates: int = 1 << 22
+    v_uv: np.ndarray, t_pos_idx: np.ndarray, resolution: int, max_candidates: int = 1 << 22
 ) -> UVRaster:
     """Find, for every texel centre inside a UV triangle, that triangle and its barycentrics.
 
@@ -49,7 +49,7 @@ def rasterize_uv(
 
     Args:
         v_uv: (V, 2) float UVs, glTF convention, normally in [0, 1]; outside texels are dropped.
-        t_idx: (F, 3) int UV vertex indices per triangle.
+        t_pos_idx: (F, 3) int UV vertex indices per triangle.
         resolution: R in [1, 16384].
         max_candidates: texel tests per chunk.
 
@@ -63,11 +63,11 @@ def rasterize_uv(
         10
     """
     check_shape("v_uv", v_uv, ("V", 2))
-    check_shape("t_idx", t_idx, ("F", 3))
+    check_shape("t_pos_idx", t_pos_idx, ("F", 3))
     check_range("resolution", resolution, 1, 16384)
     R = int(resolution)
     # Texel-centre coordinates: texel j has its centre at x = j.
-    tri = v_uv[t_idx].astype(np.float64) * R - 0.5
+    tri = v_uv[t_pos_idx].astype(np.float64) * R - 0.5
     lo = np.clip(np.ceil(tri.min(axis=1) - 1e-9), 0, R - 1).astype(np.int64)
     hi = np.clip(np.floor(tri.max(axis=1) + 1e-9), 0, R - 1).astype(np.int64)
     w = np.maximum(hi[:, 0] - lo[:, 0] + 1, 0)
@@ -119,20 +119,20 @@ def rasterize_uv(
     return UVRaster(R, texel[last], face[last], bary.astype(np.float32), overlap)
 
 
-def uv_layout_is_usable(v_uv: np.ndarray, t_idx: np.ndarray, max_overlap: float = 0.02) -> bool:
+def uv_layout_is_usable(v_uv: np.ndarray, t_pos_idx: np.ndarray, max_overlap: float = 0.02) -> bool:
     """Whether existing UVs can hold a baked texture: finite, inside [0, 1], few overlaps.
 
     Overlapping charts (mirrored or stacked UVs, common in game assets) would make two surface
     points share a texel, so such layouts are re-unwrapped.
 
     Args:
-        v_uv: (V, 2) UVs; t_idx: (F, 3) indices.
+        v_uv: (V, 2) UVs; t_pos_idx: (F, 3) indices.
         max_overlap: the largest tolerated fraction of covered texels hit twice (at 256^2).
     """
     if not np.isfinite(v_uv).all():
         return False
     if v_uv.min() < -1e-4 or v_uv.max() > 1 + 1e-4:
         return False
-    raster = rasterize_uv(v_uv, t_idx, 256)
+    raster = rasterize_uv(v_uv, t_pos_idx, 256)
     covered = len(raster.texel)
     return covered > 0 and raster.overlap <= max_overlap * covered

@@ -236,12 +236,12 @@ def test_shared_edges_have_no_cracks_and_no_double_cover():
     tris = []
     for k, (a, b, c, d) in enumerate(quads):  # alternate diagonals and windings
         tris += [(a, b, c), (a, d, c)] if k % 2 else [(a, b, d), (b, c, d)]
-    t_idx = torch.tensor(tris)
+    t_pos_idx = torch.tensor(tris)
     z = torch.full((len(xy),), 2.0, dtype=torch.float64)
     cover = torch.zeros(h, w, dtype=torch.int64)
     for f in range(len(tris)):
         face, bary, depth = torch.full((h, w), -1), torch.zeros(h, w, 3), torch.zeros(h, w)
-        _raster_view(xy, z, t_idx[f : f + 1], face, bary, depth, 1 << 10)
+        _raster_view(xy, z, t_pos_idx[f : f + 1], face, bary, depth, 1 << 10)
         cover += (face >= 0).long()
     assert (cover == 1).all()
 
@@ -303,11 +303,11 @@ def test_errors_name_the_argument():
         rasterize(v, t, cams, 8, 8, backend="opengl")
     with pytest.raises(ValueError, match=r"v_pos must have shape \(V, 3\). Got \(4, 2\)"):
         rasterize(torch.zeros(4, 2), t, cams, 8, 8)
-    with pytest.raises(ValueError, match=r"t_idx must have shape \(F, 3\). Got \(3,\)"):
+    with pytest.raises(ValueError, match=r"t_pos_idx must have shape \(F, 3\). Got \(3,\)"):
         rasterize(v, t[0], cams, 8, 8)
-    with pytest.raises(ValueError, match=r"t_idx must index the 4 vertices of v_pos. Got .*\[0, 7\]"):
+    with pytest.raises(ValueError, match=r"t_pos_idx must index the 4 vertices of v_pos. Got .*\[0, 7\]"):
         rasterize(v, torch.tensor([[0, 1, 7]]), cams, 8, 8)
-    with pytest.raises(TypeError, match="t_idx must be an integer tensor"):
+    with pytest.raises(TypeError, match="t_pos_idx must be an integer tensor"):
         rasterize(v, t.float(), cams, 8, 8)
     with pytest.raises(TypeError, match="v_pos must be a float tensor"):
         rasterize(v.long(), t, cams, 8, 8)
