@@ -27,11 +27,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from flashtex.bake import TextureMaps, bake_field, ensure_uv, fill_gutters, surface_points  # noqa: E402
 from flashtex.cameras import canonical_cameras, orbit_cameras  # noqa: E402
-from flashtex.color import linear_to_display  # noqa: E402
+from flashtex.color import linear_to_display, srgb_to_linear  # noqa: E402
 from flashtex.demo import reference_views  # noqa: E402
 from flashtex.environments import outdoor_environment, studio_environment  # noqa: E402
 from flashtex.envlight import EnvironmentLight  # noqa: E402
-from flashtex.gltf import srgb_to_linear  # noqa: E402
 from flashtex.hashgrid import HashGridField  # noqa: E402
 from flashtex.mesh import Mesh, normalize_mesh, weld_vertices  # noqa: E402
 from flashtex.optimize import AlbedoSmoothnessTerm, OptimizeConfig, ReconstructionTerm, optimize_field  # noqa: E402

@@ -20,7 +20,7 @@ import struct
 import numpy as np
 
 from .bake import BakedMesh
-from .color import linear_to_srgb, srgb_to_linear  # noqa: F401  (srgb_to_linear: the inverse, for readers)
+from .color import linear_to_srgb
 from .mesh import vertex_normals
 from .tangents import vertex_tangents
 

@@ -229,14 +229,3 @@ def _tcnn_encoding(config: HashGridConfig) -> nn.Module:
             "per_level_scale": config.per_level_scale,
         },
     )
-
-
-def tcnn_available() -> bool:
-    """True when tiny-cuda-nn imports and CUDA is present (then ``backend="tcnn"`` works)."""
-    if not torch.cuda.is_available():
-        return False
-    try:
-        import tinycudann  # noqa: F401
-    except ImportError:
-        return False
-    return True

@@ -9,7 +9,8 @@ from meshes import box_with_uv
 from PIL import Image
 
 from flashtex.bake import BakedMesh, bake_field, ensure_uv
-from flashtex.gltf import encode_maps, linear_to_srgb, srgb_to_linear, write_glb
+from flashtex.color import linear_to_srgb, srgb_to_linear
+from flashtex.gltf import encode_maps, write_glb
 from flashtex.mesh import load_mesh, up_axis_rotation
 from flashtex.procedural import ProceduralField
 
