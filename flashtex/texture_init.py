@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 from collections.abc import Callable
 
 import torch
@@ -10,6 +9,8 @@ import torch.nn.functional as F
 
 from .hashgrid import ALBEDO_RANGE
 from .mesh import Mesh
+from .optimize import OptimizeConfig, StepContext, optimize_field
+from .render import RenderMesh
 from .sampling import SurfaceSampler
 
 
@@ -42,6 +43,33 @@ def surface_colours(mesh: Mesh, face: torch.Tensor, bary: torch.Tensor) -> torch
     raise ValueError("the mesh has no texture or vertex colours to start from")
 
 
+class AlbedoFitTerm:
+    """mean |albedo(p) - colour(p)|^2 at ``points`` random surface points p per step, ``colour``
+    the file's colours (:func:`surface_colours`) clamped to the field's albedo range [0.03, 0.8].
+
+    A loss term for :func:`flashtex.optimize.optimize_field` (kind ``"recon"``); the points are
+    drawn from the run's CPU generator.
+
+    Args:
+        mesh: the mesh whose texture or vertex colours are the target.
+        points: surface samples per step.
+    """
+
+    name = "albedo_fit"
+
+    def __init__(self, mesh: Mesh, points: int) -> None:
+        self.mesh = mesh
+        self.points = points
+        self._sampler: SurfaceSampler | None = None
+
+    def __call__(self, ctx: StepContext) -> torch.Tensor:
+        if self._sampler is None or self._sampler.v_pos.device != ctx.mesh.device:
+            self._sampler = SurfaceSampler(ctx.mesh.v_pos, ctx.mesh.t_pos_idx)
+        face, bary = self._sampler.sample(self.points, ctx.generator)
+        target = surface_colours(self.mesh, face, bary).clamp(*ALBEDO_RANGE)
+        return ((ctx.field(self._sampler.points(face, bary))["albedo"] - target) ** 2).mean()
+
+
 def fit_albedo(
     field: torch.nn.Module,
     mesh: Mesh,
@@ -56,26 +84,28 @@ def fit_albedo(
 
     Only albedo is supervised (roughness, metallic and bump share the grid and MLP, so they drift
     from their initial values; stage 2 sets them). Target colours are clamped to the field's
-    albedo range [0.03, 0.8]. Samples are drawn from a CPU generator (:mod:`flashtex.draws`).
+    albedo range [0.03, 0.8]. It is :func:`flashtex.optimize.optimize_field` with the one term
+    :class:`AlbedoFitTerm`; samples are drawn from its CPU generator (:mod:`flashtex.draws`).
+
+    Args:
+        field: the field to start from (not changed).
+        mesh: a mesh with a texture (and UVs) or vertex colours.
+        steps: Adam steps, >= 1; points: surface samples per step; lr: Adam's learning rate.
+        seed: seeds the samples. on_step: called with (step, steps) after each step.
+        device: where the fit runs.
 
     Returns:
         The fitted copy (on ``device``) and the final mean squared albedo error.
+
+    Raises:
+        ValueError: ``steps`` < 1, or the mesh has no texture or vertex colours.
     """
     if steps < 1:
         raise ValueError(f"steps must be >= 1. Got {steps}")
-    fitted = copy.deepcopy(field).to(device)
-    sampler = SurfaceSampler(
-        torch.from_numpy(mesh.v_pos).to(device), torch.from_numpy(mesh.t_pos_idx).to(device)
+    config = OptimizeConfig(iterations=steps, lr=lr, seed=seed)
+    term = AlbedoFitTerm(mesh, points)
+    report = None if on_step is None else (lambda step, total, _losses: on_step(step, total))
+    result = optimize_field(
+        field, RenderMesh.from_mesh(mesh, device), [term], config, kinds={term.name: "recon"}, on_step=report
     )
-    gen = torch.Generator().manual_seed(seed)
-    opt = torch.optim.Adam(fitted.parameters(), lr=lr, betas=(0.9, 0.99), eps=1e-15)
-    for step in range(steps):
-        face, bary = sampler.sample(points, gen)
-        target = surface_colours(mesh, face, bary).clamp(*ALBEDO_RANGE)
-        loss = ((fitted(sampler.points(face, bary))["albedo"] - target) ** 2).mean()
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        if on_step is not None:
-            on_step(step + 1, steps)
-    return fitted, float(loss.detach())
+    return result.field, result.losses[-1][term.name]
