@@ -21,7 +21,8 @@ import trimesh
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from flashtex.cameras import canonical_cameras  # noqa: E402
-from flashtex.envlight import EnvironmentLight, studio_environment  # noqa: E402
+from flashtex.environments import studio_environment  # noqa: E402
+from flashtex.envlight import EnvironmentLight  # noqa: E402
 from flashtex.mesh import Mesh, normalize_mesh  # noqa: E402
 from flashtex.raster import available_backends, rasterize  # noqa: E402
 from flashtex.render import RenderMesh, render_light_condition, surface  # noqa: E402
@@ -63,7 +64,7 @@ def main() -> None:
     print(f"{'backend':10s} {'visibility':>10s} {'surface':>9s} {'sheet total':>12s} {'Mrays/s':>8s}")
     for backend in [b for b in available_backends() if b != "nvdiffrast"]:
         vis_s = median_time(
-            lambda b=backend: rasterize(rm.v_pos, rm.t_idx, cams, 512, 512, backend=b), args.repeats
+            lambda b=backend: rasterize(rm.v_pos, rm.t_pos_idx, cams, 512, 512, backend=b), args.repeats
         )
         surf_s = median_time(lambda b=backend: surface(rm, cams, 512, 512, b), args.repeats)
         total_s = median_time(

@@ -14,7 +14,9 @@ import torch
 
 from .bake import BakedMesh, bake_field, ensure_uv
 from .cameras import canonical_cameras
-from .envlight import EnvironmentLight, outdoor_environment, studio_environment
+from .color import linear_to_display
+from .environments import default_light, outdoor_environment
+from .envlight import EnvironmentLight
 from .gltf import write_glb
 from .hashgrid import HashGridConfig, HashGridField
 from .mesh import Mesh
@@ -23,7 +25,7 @@ from .procedural import ProceduralField
 from .render import RenderMesh, material_from_field, material_from_maps, shade_surface, surface
 from .samples import vase_mesh
 from .stage2 import train_texture
-from .turntable import linear_to_display, render_turntable
+from .turntable import render_turntable
 
 
 def reference_views(mesh: RenderMesh, field, cameras, light, resolution: int) -> torch.Tensor:
@@ -52,7 +54,7 @@ def run_demo(
     t0 = time.perf_counter()
     mesh = ensure_uv(mesh or vase_mesh(), "auto", texture_size)
     rm = RenderMesh.from_mesh(mesh, device)
-    light = EnvironmentLight(studio_environment()).to(device)
+    light = default_light().to(device)
     cams = canonical_cameras()
     truth = ProceduralField("stripes", frequency=5.0, roughness=0.35, metallic=0.0)
     refs = reference_views(rm, truth, cams, light, resolution)

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ._checks import check_choice, check_shape
+from .checks import check_choice, check_shape
 from .color import srgb_to_linear
 from .mesh_header import count_faces
 
@@ -190,7 +190,7 @@ def _read_geometries(path: str) -> list:
 def _too_many_faces(path: str, num_faces: int, max_faces: int) -> MeshError:
     return MeshError(
         f"{os.path.basename(path)!r} has {num_faces} triangles, over the limit of {max_faces}; "
-        "decimate the mesh or raise the face limit"
+        "decimate the mesh or raise max_faces"
     )
 
 

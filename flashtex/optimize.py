@@ -30,11 +30,12 @@ import torch.nn.functional as F
 
 from . import draws
 from .cameras import Cameras, orbit_tensors
+from .checks import check_shape
+from .color import linear_to_display
 from .devices import concrete
 from .render import RenderMesh, Surface, surface
 from .sampling import SurfaceSampler
 from .shading import perturb_normal, shade
-from .turntable import linear_to_display
 
 
 @dataclass(frozen=True)
@@ -168,12 +169,11 @@ class ReconstructionTerm:
     name = "recon"
 
     def __init__(self, references: torch.Tensor, cameras: Cameras, light) -> None:
-        if references.dim() != 4 or references.shape[-1] != 3:
-            raise ValueError(f"references must have shape (N, H, W, 3). Got {tuple(references.shape)}")
+        check_shape("references", references, ("N", "H", "W", 3))
         if references.shape[0] != len(cameras):
             raise ValueError(
                 f"got {references.shape[0]} reference views for {len(cameras)} cameras; they must match "
-                "(split a 2x2 sheet into 4 views with GridSplit)"
+                "(split a 2x2 sheet into 4 views with flashtex.grid.split_grid)"
             )
         self.references = references.float().clamp(0, 1)
         self.cameras = cameras.to("cpu")
@@ -217,7 +217,7 @@ class AlbedoSmoothnessTerm:
     name = "reg"
 
     def __init__(self, mesh: RenderMesh) -> None:
-        self.sampler = SurfaceSampler(mesh.v_pos, mesh.t_idx)
+        self.sampler = SurfaceSampler(mesh.v_pos, mesh.t_pos_idx)
 
     def __call__(self, ctx: StepContext) -> torch.Tensor | None:
         cfg = ctx.config

@@ -16,8 +16,8 @@ from dataclasses import dataclass, fields
 import torch
 import torch.nn.functional as F
 
-from ._checks import check_choice
 from .cameras import Cameras
+from .checks import check_choice, check_same_device, check_shape
 from .devices import concrete
 from .mesh import Mesh, vertex_normals
 from .raster import Visibility, check_mesh, downsample, interpolate, rasterize
@@ -38,7 +38,7 @@ class RenderMesh:
     rendering it never reads values back from the device; :meth:`to` moves it without a check.
 
     Attributes:
-        v_pos: (V, 3) float32 normalised positions; t_idx: (F, 3) int64.
+        v_pos: (V, 3) float32 normalised positions; t_pos_idx: (F, 3) int64.
         v_nrm: (V, 3) float32 unit area-weighted vertex normals.
         v_uv: (V, 2) float32 glTF UVs or None; v_tan: (V, 4) float32 tangents or None.
         All on one device.
@@ -49,22 +49,20 @@ class RenderMesh:
     """
 
     v_pos: torch.Tensor
-    t_idx: torch.Tensor
+    t_pos_idx: torch.Tensor
     v_nrm: torch.Tensor
     v_uv: torch.Tensor | None = None
     v_tan: torch.Tensor | None = None
 
     def __post_init__(self) -> None:
-        check_mesh(self.v_pos, self.t_idx)
+        check_mesh(self.v_pos, self.t_pos_idx)
         n = self.v_pos.shape[0]
         for name, width in (("v_nrm", 3), ("v_uv", 2), ("v_tan", 4)):
             t = getattr(self, name)
             if t is None:
                 continue
-            if tuple(t.shape) != (n, width):
-                raise ValueError(f"{name} must have shape ({n}, {width}). Got {tuple(t.shape)}")
-            if t.device != self.v_pos.device:
-                raise ValueError(f"{name} is on {t.device} but v_pos on {self.v_pos.device}")
+            check_shape(name, t, (n, width))
+            check_same_device(name, t, "v_pos", self.v_pos)
 
     @property
     def device(self) -> torch.device:
@@ -134,18 +132,18 @@ def surface(mesh: RenderMesh, cameras: Cameras, height: int, width: int, backend
     made, so nothing is read back from the device here beyond the rasteriser's chunking.
     """
     cameras = cameras.to(mesh.device)
-    vis = rasterize(mesh.v_pos, mesh.t_idx, cameras, height, width, backend=backend, validate=False)
+    vis = rasterize(mesh.v_pos, mesh.t_pos_idx, cameras, height, width, backend=backend, validate=False)
     mask = vis.mask()
-    points = interpolate(mesh.v_pos, mesh.t_idx, vis)
-    normals = F.normalize(interpolate(mesh.v_nrm, mesh.t_idx, vis), dim=-1, eps=1e-12)
+    points = interpolate(mesh.v_pos, mesh.t_pos_idx, vis)
+    normals = F.normalize(interpolate(mesh.v_nrm, mesh.t_pos_idx, vis), dim=-1, eps=1e-12)
     view = F.normalize(cameras.eye[:, None, None, :] - points, dim=-1, eps=1e-12)
     # Two-sided shading: open meshes show their inside, which must not render black.
     facing = (normals * view).sum(-1, keepdim=True) < 0
     normals = torch.where(facing, -normals, normals)
     uv = tangents = None
     if mesh.v_uv is not None:
-        uv = interpolate(mesh.v_uv, mesh.t_idx, vis)
-        tangents = interpolate(mesh.v_tan, mesh.t_idx, vis)
+        uv = interpolate(mesh.v_uv, mesh.t_pos_idx, vis)
+        tangents = interpolate(mesh.v_tan, mesh.t_pos_idx, vis)
         # A flipped normal flips the frame's handedness too, so B = cross(N, T) w stays put.
         tangents = torch.cat(
             [tangents[..., :3], torch.where(facing, -tangents[..., 3:], tangents[..., 3:])], -1

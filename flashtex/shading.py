@@ -8,7 +8,7 @@ Materials follow the metallic-roughness model of glTF:
 * ``spec_col = 0.04 (1 - k_m) + k_c k_m`` (F0), ``diff_col = k_c (1 - k_m)``.
 
 The BRDF (:func:`brdf_ggx`) is ``diff_col / pi + D G F / (4 n.l n.v)`` with the GGX distribution D,
-height-correlated Smith G and Schlick F of :mod:`flashtex.envlight`. :func:`shade` integrates it
+height-correlated Smith G and Schlick F of :mod:`flashtex.ggx`. :func:`shade` integrates it
 against the light with the split-sum approximation (Karis 2013, as in nvdiffrec)::
 
     colour = diffuse(n) diff_col + specular(reflect(-v, n), k_r) (spec_col A + B),
@@ -25,23 +25,20 @@ import math
 
 import torch
 
-from .envlight import (
-    MIN_ROUGHNESS,
-    EnvironmentLight,
-    dir_to_latlong_uv,
+from .checks import check_broadcast_inputs
+from .envlight import MIN_ROUGHNESS, EnvironmentLight
+from .ggx import (
     fg_lookup,
     fresnel_schlick,
     ggx_alpha,
     ggx_d,
     ggx_sample_visible,
     hammersley,
-    latlong_solid_angle,
-    latlong_to_dir,
-    latlong_uv_to_dir,
     orthonormal_frame,
     smith_g,
     smith_lambda,
 )
+from .latlong import dir_to_latlong_uv, latlong_solid_angle, latlong_to_dir, latlong_uv_to_dir
 
 MIN_N_DOT_V = 1e-4
 DIELECTRIC_F0 = 0.04
@@ -107,7 +104,7 @@ def shade(
         >>> shade(n, n, torch.ones(1, 3), torch.zeros(1, 1), torch.ones(1, 1), light).shape
         torch.Size([1, 3])
     """
-    _check_inputs(
+    check_broadcast_inputs(
         normal=(normal, 3),
         view_dir=(view_dir, 3),
         albedo=(albedo, 3),
@@ -140,7 +137,7 @@ def brdf_ggx(
     Returns:
         (..., 3) BRDF value in 1/sr; 0 where ``n.l <= 0`` or ``n.v <= 0``.
     """
-    _check_inputs(
+    check_broadcast_inputs(
         n=(n, 3), v=(v, 3), l=(l, 3), albedo=(albedo, 3), metallic=(metallic, 1), roughness=(roughness, 1)
     )
     n_dot_l, n_dot_v = dot(n, l), dot(n, v)
@@ -171,7 +168,7 @@ def shade_monte_carlo(
 
     Three sampling strategies, combined with the balance heuristic (Veach 1995),
     ``sum_i f(l_i) L(l_i) n.l_i / sum_k S_k p_k(l_i)``: a quarter of the S samples follow the cosine
-    lobe, a quarter the GGX normals visible from v (:func:`flashtex.envlight.ggx_sample_visible`),
+    lobe, a quarter the GGX normals visible from v (:func:`flashtex.ggx.ggx_sample_visible`),
     half the light itself (piecewise constant over ``light.radiance`` on a ``2 env_height x
     env_height`` lat-long grid, so a small sun is found). Cosine and GGX use one Hammersley set
     per point with its own random shift (Cranley-Patterson rotation); everything is
@@ -188,7 +185,7 @@ def shade_monte_carlo(
     Returns:
         (..., 3) linear radiance (the broadcast shape), without gradients.
     """
-    _check_inputs(
+    check_broadcast_inputs(
         normal=(normal, 3),
         view_dir=(view_dir, 3),
         albedo=(albedo, 3),
@@ -290,22 +287,8 @@ def perturb_normal(normal: torch.Tensor, tangent: torch.Tensor, ts_normal: torch
         (..., 3) unit ``normalize(x T + y B + z N)`` with ``B = cross(N, T.xyz) * w``; zero where
         all three are zero (background pixels).
     """
-    _check_inputs(normal=(normal, 3), tangent=(tangent, 4), ts_normal=(ts_normal, 3))
+    check_broadcast_inputs(normal=(normal, 3), tangent=(tangent, 4), ts_normal=(ts_normal, 3))
     t = tangent[..., :3]
     normal, t = torch.broadcast_tensors(normal, t)
     b = torch.linalg.cross(normal, t, dim=-1) * tangent[..., 3:]
     return safe_normalize(ts_normal[..., 0:1] * t + ts_normal[..., 1:2] * b + ts_normal[..., 2:3] * normal)
-
-
-def _check_inputs(**tensors: tuple[torch.Tensor, int]) -> None:
-    """Each ``name=(tensor, channels)``: a tensor with that last axis; leading shapes broadcast."""
-    for name, (x, c) in tensors.items():
-        if not isinstance(x, torch.Tensor):
-            raise TypeError(f"{name} must be a torch.Tensor. Got {type(x).__name__}")
-        if x.dim() < 1 or x.shape[-1] != c:
-            raise ValueError(f"{name} must have shape (..., {c}). Got {tuple(x.shape)}")
-    try:
-        torch.broadcast_shapes(*(x.shape[:-1] for x, _ in tensors.values()))
-    except RuntimeError:
-        shapes = ", ".join(f"{k} {tuple(x.shape)}" for k, (x, _) in tensors.items())
-        raise ValueError(f"leading dimensions must broadcast. Got {shapes}") from None

@@ -6,7 +6,7 @@ from comfy_api.latest import io
 
 from ..flashtex.budget import images_bytes, render_views_bytes
 from ..flashtex.cameras import canonical_cameras
-from ..flashtex.envlight import EnvironmentLight, studio_environment
+from ..flashtex.environments import default_light
 from ..flashtex.grid import combine_grid
 from ..flashtex.render import CONDITION_MODES, RenderMesh, render_light_condition
 from ._common import CATEGORY, LIGHT, MESH, VIEWS, keep_device, node_errors, work_device
@@ -80,7 +80,7 @@ class RenderLightCondition(io.ComfyNode):
             task = f"{len(views)} views at {tile_size}x{tile_size} (supersample {supersample})"
             kept = images_bytes(len(views), tile_size, tile_size)
             check_memory(device, task, need, kept, "the number of views, tile_size or supersample")
-            light = light if light is not None else EnvironmentLight(studio_environment())
+            light = light if light is not None else default_light()
             tiles = render_light_condition(
                 RenderMesh.from_mesh(mesh, device),
                 views,

@@ -5,7 +5,7 @@ from __future__ import annotations
 from comfy_api.latest import io
 
 from ..flashtex.budget import images_bytes, render_views_bytes
-from ..flashtex.envlight import EnvironmentLight, studio_environment
+from ..flashtex.environments import default_light
 from ..flashtex.render import RenderMesh
 from ..flashtex.turntable import ORBITS, render_turntable
 from ._common import BAKED, CATEGORY, LIGHT, MESH, TEXTURE, keep_device, node_errors, progress, work_device
@@ -67,7 +67,7 @@ class RenderTurntable(io.ComfyNode):
             need = render_views_bytes(frames, size, size, SUPERSAMPLE)
             task = f"{frames} frames at {size}x{size}"
             check_memory(device, task, need, images_bytes(frames, size, size), "frames or size")
-            light = light if light is not None else EnvironmentLight(studio_environment())
+            light = light if light is not None else default_light()
             source = baked.mesh if baked is not None else mesh
             images = render_turntable(
                 RenderMesh.from_mesh(source, device),

@@ -5,20 +5,10 @@ import pytest
 import torch
 
 from flashtex.cameras import rotation_y
-from flashtex.envlight import (
-    SPECULAR_ROUGHNESS,
-    EnvironmentLight,
-    dir_to_latlong_uv,
-    fg_lookup,
-    fg_table,
-    ggx_d,
-    latlong_solid_angle,
-    latlong_to_dir,
-    latlong_uv_to_dir,
-    load_environment,
-    outdoor_environment,
-    studio_environment,
-)
+from flashtex.environments import load_environment, outdoor_environment, studio_environment
+from flashtex.envlight import SPECULAR_ROUGHNESS, EnvironmentLight
+from flashtex.ggx import fg_lookup, fg_table, ggx_d
+from flashtex.latlong import dir_to_latlong_uv, latlong_solid_angle, latlong_to_dir, latlong_uv_to_dir
 from flashtex.shading import brdf_ggx, shade
 
 
@@ -225,7 +215,7 @@ def test_lookup_errors(studio):
         studio.radiance(torch.zeros(5, 2))
     with pytest.raises(ValueError, match=r"roughness must have shape \(\.\.\., 1\). Got \(5, 3\)"):
         studio.specular(torch.zeros(5, 3), torch.zeros(5, 3))
-    with pytest.raises(ValueError, match="normals is on meta but the light is on cpu; use light.to"):
+    with pytest.raises(ValueError, match="normals is on meta but the light is on cpu; move one with .to"):
         studio.diffuse(torch.zeros(5, 3, device="meta"))
 
 
@@ -396,3 +386,41 @@ def test_load_refusals_say_what_is_wrong(tmp_path):
     write_image(tmp_path / "nan.exr", bad, oiio.FLOAT)
     with pytest.raises(ValueError, match="has 2 pixels with NaN or infinite values; fix them"):
         load_environment(tmp_path / "nan.exr")
+
+
+def test_doctests():
+    import doctest
+
+    import flashtex.environments
+    import flashtex.envlight
+    import flashtex.ggx
+    import flashtex.latlong
+
+    for module in (flashtex.latlong, flashtex.ggx, flashtex.envlight, flashtex.environments):
+        assert doctest.testmod(module).failed == 0, module.__name__
+
+
+def test_default_light_is_built_once_and_equals_a_fresh_studio_light():
+    from flashtex.environments import default_light
+
+    light = default_light()
+    assert default_light() is light
+    assert light.device == torch.device("cpu")
+    fresh = EnvironmentLight(studio_environment())
+    assert (light.intensity, light.rotation_deg) == (fresh.intensity, fresh.rotation_deg)
+    for name in ("_radiance", "_irradiance", "_specular"):
+        assert torch.equal(getattr(light, name), getattr(fresh, name)), name
+    # Moving, turning or scaling it gives new lights; the cached one stays as it was.
+    assert light.to("cpu") is not light and light.rotated(30.0).rotation_deg == 30.0
+    assert light.rotation_deg == 0.0 and light.scaled(2.0) is not light and light.intensity == 1.0
+
+
+def test_default_light_made_in_inference_mode_still_trains():
+    from flashtex.environments import default_light
+
+    default_light.cache_clear()
+    with torch.inference_mode():
+        default_light()
+    normals = torch.tensor([[0.0, 1.0, 0.0]], requires_grad=True)
+    default_light().diffuse(normals).sum().backward()
+    assert normals.grad is not None and bool(torch.isfinite(normals.grad).all())
