@@ -5,10 +5,12 @@ Each estimate is linear in what the step scales with (pixels, texels, faces) wit
 measured on this library's own code paths (``bench/bench_budget.py`` measures them again and
 prints measured beside assumed). Costs are peaks, rounded up, float32 throughout:
 
-* one rendered view (raster buffers, G-buffer, shading), per pixel at the supersampled size;
+* one rendered view (raster buffers, G-buffer, shading; with a texture field evaluated at each
+  pixel, its inputs and outputs too), per pixel at the supersampled size;
 * each kept image (RGB float32 and the copy made when frames or tiles are joined), per pixel;
 * a bake, per texel of the square maps (texel table, field samples, gutter fill, maps);
-* loading a mesh file, per triangle (trimesh's arrays, welding, normalisation).
+* loading a mesh file, per triangle (trimesh's arrays, welding, normalisation);
+* a stage-2 step, per pixel of the reference views rendered with gradients.
 
 Sizes are bytes (int). Messages name quantities, never node widgets: callers say what to lower.
 """
@@ -18,26 +20,38 @@ from __future__ import annotations
 import math
 import re
 
-RENDER_BYTES_PER_PIXEL = 240
+CONDITION_BYTES_PER_PIXEL = 120
+SHADED_BYTES_PER_PIXEL = 320
 IMAGE_BYTES_PER_PIXEL = 48
-BAKE_BYTES_PER_TEXEL = 256
-LOAD_BYTES_PER_FACE = 680
+BAKE_BYTES_PER_TEXEL = 280
+LOAD_BYTES_PER_FACE = 800
+TRAIN_BYTES_PER_PIXEL = 2048
 
 
 class MemoryBudgetError(ValueError):
     """A request that would need more memory than is free; the message says how much of each."""
 
 
-def render_views_bytes(views: int, height: int, width: int, supersample: int = 1) -> int:
-    """Peak bytes of rendering ``views`` images of ``height`` x ``width`` one at a time and
-    keeping them all (light-condition sheets, turntables).
+def condition_bytes(views: int, tile: int, supersample: int = 1) -> int:
+    """Peak bytes of rendering ``views`` conditioning images of ``tile`` squared one at a time
+    and joining them into a sheet.
 
     Example:
-        >>> render_views_bytes(4, 512, 512) // 2**20
-        108
+        >>> condition_bytes(4, 512) // 2**20
+        78
     """
-    per_view = RENDER_BYTES_PER_PIXEL * height * width * supersample * supersample
-    return per_view + IMAGE_BYTES_PER_PIXEL * views * height * width
+    return CONDITION_BYTES_PER_PIXEL * (tile * supersample) ** 2 + IMAGE_BYTES_PER_PIXEL * views * tile**2
+
+
+def turntable_bytes(frames: int, size: int, supersample: int = 2) -> int:
+    """Peak bytes of rendering a turntable of ``frames`` textured frames of ``size`` squared
+    (the field evaluated at every supersampled pixel once) and keeping them all.
+
+    Example:
+        >>> turntable_bytes(24, 512) // 2**20
+        608
+    """
+    return SHADED_BYTES_PER_PIXEL * (size * supersample) ** 2 + IMAGE_BYTES_PER_PIXEL * frames * size**2
 
 
 def images_bytes(count: int, height: int, width: int) -> int:
@@ -65,9 +79,20 @@ def mesh_load_bytes(num_faces: int) -> int:
 
     Example:
         >>> mesh_load_bytes(1_000_000) // 2**20
-        648
+        762
     """
     return LOAD_BYTES_PER_FACE * num_faces
+
+
+def train_bytes(views: int, resolution: int) -> int:
+    """Peak bytes of a stage-2 step that renders ``views`` reference views of ``resolution``
+    squared with gradients (the field's and the diffusion model's own memory not included).
+
+    Example:
+        >>> train_bytes(4, 512) // 2**30
+        2
+    """
+    return TRAIN_BYTES_PER_PIXEL * views * resolution * resolution
 
 
 def format_bytes(n: float) -> str:

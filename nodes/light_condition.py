@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from comfy_api.latest import io
 
-from ..flashtex.budget import images_bytes, render_views_bytes
+from ..flashtex.budget import condition_bytes, images_bytes
 from ..flashtex.cameras import canonical_cameras
 from ..flashtex.environments import default_light
 from ..flashtex.grid import combine_grid
@@ -76,7 +76,7 @@ class RenderLightCondition(io.ComfyNode):
                     f"{len(views)} views do not fill a grid of {grid_rows} rows; "
                     "change grid_rows or the number of views"
                 )
-            need = render_views_bytes(len(views), tile_size, tile_size, supersample)
+            need = condition_bytes(len(views), tile_size, supersample)
             task = f"{len(views)} views at {tile_size}x{tile_size} (supersample {supersample})"
             kept = images_bytes(len(views), tile_size, tile_size)
             check_memory(device, task, need, kept, "the number of views, tile_size or supersample")

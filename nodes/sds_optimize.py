@@ -12,13 +12,14 @@ import torch
 from comfy_api.latest import io
 
 from ..flashtex.bake import ensure_uv
+from ..flashtex.budget import train_bytes
 from ..flashtex.optimize import OptimizeConfig, Schedule
 from ..flashtex.preview import to_pil
 from ..flashtex.sds import SDSConfig, view_prompts
 from ..flashtex.stage2 import train_texture
 from ._common import CATEGORY, CONTROL, LIGHT, MESH, TEXTURE, VIEWS, keep_device, node_errors, work_device
 from ._guidance import ComfyGuidance
-from ._inputs import finite_numbers
+from ._inputs import check_memory, finite_numbers
 
 NAME = "FlashTex SDSOptimize"
 D = OptimizeConfig()
@@ -270,6 +271,9 @@ class SDSOptimize(io.ComfyNode):
         # ComfyUI runs nodes in inference mode; the inputs' tensors are inference tensors, which
         # autograd refuses. Copies made with inference mode off are ordinary tensors.
         with node_errors(NAME), torch.inference_mode(False), torch.enable_grad(), work_device() as device:
+            rendered = len(reference_views) + (sds_knobs.get("batch_size", S.batch_size) if model else 0)
+            task = f"training on {rendered} views at {resolution}x{resolution}"
+            check_memory(device, task, train_bytes(rendered, resolution), 0, "resolution or batch_size")
             uv_mesh = ensure_uv(mesh, "auto", 2048)
             guidance = sds = None
             if model is not None:

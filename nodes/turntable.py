@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from comfy_api.latest import io
 
-from ..flashtex.budget import images_bytes, render_views_bytes
+from ..flashtex.budget import images_bytes, turntable_bytes
 from ..flashtex.environments import default_light
 from ..flashtex.render import RenderMesh
 from ..flashtex.turntable import ORBITS, render_turntable
@@ -64,7 +64,7 @@ class RenderTurntable(io.ComfyNode):
         with node_errors(NAME), work_device() as device:
             if baked is None and (mesh is None or texture is None):
                 raise ValueError("connect either baked, or both mesh and texture")
-            need = render_views_bytes(frames, size, size, SUPERSAMPLE)
+            need = turntable_bytes(frames, size, SUPERSAMPLE)
             task = f"{frames} frames at {size}x{size}"
             check_memory(device, task, need, images_bytes(frames, size, size), "frames or size")
             light = light if light is not None else default_light()

@@ -6,26 +6,29 @@ from flashtex.budget import (
     MemoryBudgetError,
     bake_bytes,
     check_fits,
+    condition_bytes,
     format_bytes,
     images_bytes,
     mesh_load_bytes,
     parse_bytes,
-    render_views_bytes,
+    turntable_bytes,
 )
 
 
 def test_estimates_grow_with_what_they_scale_with():
-    one = render_views_bytes(1, 512, 512)
-    assert render_views_bytes(2, 512, 512) - one == images_bytes(1, 512, 512) * 4  # 48 B/px kept
-    assert render_views_bytes(1, 512, 512, supersample=2) > 3 * one
+    one = condition_bytes(1, 512)
+    assert condition_bytes(2, 512) - one == images_bytes(1, 512, 512) * 4  # 48 B/px kept
+    assert condition_bytes(1, 512, supersample=2) > 3 * one
+    assert turntable_bytes(2, 512) - turntable_bytes(1, 512) == images_bytes(1, 512, 512) * 4
+    assert turntable_bytes(1, 512, supersample=2) > turntable_bytes(1, 512, supersample=1)
     assert bake_bytes(2048) == 4 * bake_bytes(1024)
     assert mesh_load_bytes(2_000_000) == 2 * mesh_load_bytes(1_000_000)
 
 
 def test_the_issue_cases_are_far_over_a_24_gib_machine():
     gib = 2**30
-    assert render_views_bytes(5000, 2048, 2048) > 30 * 24 * gib
-    assert render_views_bytes(360, 2048, 2048, 2) > 2 * 24 * gib
+    assert condition_bytes(5000, 2048) > 30 * 24 * gib
+    assert turntable_bytes(360, 2048, 2) > 2 * 24 * gib
     assert mesh_load_bytes(50_000_000) > 24 * gib
 
 
@@ -34,7 +37,7 @@ def test_check_fits_message_says_asked_free_and_what_to_lower():
     with pytest.raises(MemoryBudgetError) as info:
         check_fits("a bake at 4096x4096", bake_bytes(4096), 2**30, "memory on cuda:0", "the resolution")
     assert str(info.value) == (
-        "a bake at 4096x4096 needs about 4 GiB of memory on cuda:0, but 1 GiB is free; lower the resolution"
+        "a bake at 4096x4096 needs about 4.38 GiB of memory on cuda:0, but 1 GiB is free; lower the resolution"
     )
     assert isinstance(info.value, ValueError)
 
