@@ -97,7 +97,7 @@ def test_nan_positions_are_refused():
 def test_shape_errors_name_the_argument():
     with pytest.raises(ValueError, match="v_pos"):
         SurfaceSampler(torch.zeros(3, 2), torch.tensor([[0, 1, 2]]))
-    with pytest.raises(ValueError, match="t_idx"):
+    with pytest.raises(ValueError, match="t_pos_idx"):
         SurfaceSampler(torch.eye(3), torch.tensor([0, 1, 2]))
 
 

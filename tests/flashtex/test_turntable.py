@@ -5,7 +5,8 @@ import pytest
 import torch
 from meshes import box_with_uv
 
-from flashtex.envlight import EnvironmentLight, studio_environment
+from flashtex.environments import studio_environment
+from flashtex.envlight import EnvironmentLight
 from flashtex.mesh import Mesh, normalize_mesh
 from flashtex.procedural import ProceduralField
 from flashtex.render import RenderMesh

@@ -1,0 +1,57 @@
+"""The docstring examples of every flashtex module, run as one test per module.
+
+Modules are imported by their package name (``flashtex.raster``), as users import them, so the
+examples see the same classes as the rest of the library.
+"""
+
+from __future__ import annotations
+
+import doctest
+import importlib
+import pkgutil
+import types
+from pathlib import Path
+
+import pytest
+
+import flashtex
+
+# __main__ runs the command line when imported.
+MODULES = sorted(
+    m.name for m in pkgutil.iter_modules(flashtex.__path__, "flashtex.") if m.name != "flashtex.__main__"
+)
+
+
+def run_examples(module: types.ModuleType) -> tuple[int, int, str]:
+    """(failed, attempted, report) of the examples in ``module`` and its members."""
+    lines: list[str] = []
+    runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS)
+    for test in doctest.DocTestFinder().find(module, module.__name__):
+        runner.run(test, out=lines.append)
+    result = runner.summarize(verbose=False)
+    return result.failed, result.attempted, "".join(lines)
+
+
+@pytest.mark.parametrize("name", MODULES)
+def test_docstring_examples(name):
+    failed, _, report = run_examples(importlib.import_module(name))
+    assert failed == 0, report
+
+
+def test_the_library_has_examples_and_every_module_is_listed():
+    root = Path(flashtex.__file__).parent
+    on_disk = {
+        "flashtex." + ".".join(p.relative_to(root).with_suffix("").parts).removesuffix(".__init__")
+        for p in root.rglob("*.py")
+        if p.name != "__main__.py"
+    } - {"flashtex.__init__", "flashtex"}
+    assert set(MODULES) == on_disk
+    attempted = sum(run_examples(importlib.import_module(n))[1] for n in MODULES)
+    assert attempted >= 60, attempted
+
+
+def test_a_wrong_example_fails():
+    planted = types.ModuleType("planted")
+    planted.__doc__ = ">>> 1 + 1\n3\n"
+    failed, attempted, report = run_examples(planted)
+    assert (failed, attempted) == (1, 1) and "Expected:\n    3\nGot:\n    2" in report
