@@ -1,8 +1,9 @@
 """Built-in procedural environments and loading environment maps from image files.
 
 Every map here is a lat-long image in the layout of :mod:`flashtex.latlong`: ``(H, 2H, 3)``
-float32 linear HDR radiance, row 0 straight up (+Y), the image centre -Z. Files in sRGB (PNG, JPEG)
-are converted to linear on load; float files (HDR, EXR) are taken as linear.
+float32 linear HDR radiance, row 0 straight up (+Y), the image centre +X, u = 0.75 +Z (Blender's
+and three.js's layout). Files in sRGB (PNG, JPEG) are converted to linear on load; float files
+(HDR, EXR) are taken as linear.
 """
 
 from __future__ import annotations

@@ -21,7 +21,8 @@ Conventions:
 
 * World: right-handed, +Y up (glTF). The front camera sits on +Z and looks down -Z.
 * Lat-long image: ``(H, 2H, 3)`` float32 linear HDR in the layout of :mod:`flashtex.latlong`
-  (row 0 straight up, the image centre -Z); lookups are bilinear, wrapping in u, clamped in v.
+  (row 0 straight up, the image centre +X, u = 0.75 +Z: Blender's and three.js's layout);
+  lookups are bilinear, wrapping in u, clamped in v.
 * Rotation: ``rotation_deg`` turns the environment about +Y, counter-clockwise seen from above,
   as :func:`flashtex.cameras.rotation_y`: the rotated light seen in direction ``d`` is the
   unrotated map at ``rotation_y(-rotation_deg) @ d``. Rotating the light by +a therefore looks

@@ -6,11 +6,17 @@ Conventions:
 * Lat-long image: ``(H, W, 3)`` float32 linear HDR with ``W = 2 H``. Row 0 is straight up (+Y),
   the last row straight down (-Y). For a unit direction ``d``::
 
-      u = 0.5 + atan2(d.x, -d.z) / (2 pi),   v = acos(d.y) / pi,   column = u W,   row = v H
+      u = 0.5 + atan2(d.z, d.x) / (2 pi),   v = acos(d.y) / pi,   column = u W,   row = v H
 
   with texel centres at ``(column, row) + 0.5``. The image centre ``(u, v) = (0.5, 0.5)`` is
-  -Z (what the front camera sees behind the object), ``u = 0.75`` is +X, ``u = 0.25`` is -X,
-  and the left/right edges are +Z. Lookups are bilinear, wrapping in u and clamped in v.
+  +X, ``u = 0.75`` is +Z (the front camera's side), ``u = 0.25`` is -Z (what the front camera
+  sees behind the object), and the left/right edges are -X. Lookups are bilinear, wrapping in u
+  and clamped in v.
+* This is Blender's and three.js's layout, so an HDRI lights the same side of an object in
+  either of them and here. three.js's ``equirectUv(dir)`` is ``(atan(d.z, d.x) / 2 pi + 0.5,
+  asin(d.y) / pi + 0.5)`` with v from the bottom row; Blender's world ``Environment Texture``
+  (Equirectangular) has +X (Blender's and glTF's) at the centre and Blender's -Y, glTF's +Z, at
+  u = 0.75.
 """
 
 from __future__ import annotations
@@ -33,11 +39,11 @@ def latlong_to_dir(
         device, dtype: of the result (None: the CPU).
 
     Returns:
-        (H, W, 3) unit world directions; ``[0, 0]`` is near +Y, ``[H // 2, W // 2]`` near -Z.
+        (H, W, 3) unit world directions; ``[0, 0]`` is near +Y, ``[H // 2, W // 2]`` near +X.
 
     Example:
         >>> latlong_to_dir(2, 4)[1, 2]  # row just below the horizon, u = 0.625
-        tensor([ 0.5000, -0.7071, -0.5000])
+        tensor([ 0.5000, -0.7071,  0.5000])
     """
     if height < 1 or width < 1:
         raise ValueError(f"height and width must be >= 1. Got {height} x {width}")
@@ -50,19 +56,19 @@ def latlong_to_dir(
 
 def latlong_uv_to_dir(uv: torch.Tensor) -> torch.Tensor:
     """Unit directions of lat-long coordinates ``(u, v)`` (..., 2) -> (..., 3), the inverse of
-    :func:`dir_to_latlong_uv`: ``theta = v pi`` from +Y, ``phi = (u - 0.5) 2 pi`` from -Z towards +X.
+    :func:`dir_to_latlong_uv`: ``theta = v pi`` from +Y, ``phi = (u - 0.5) 2 pi`` from +X towards +Z.
 
     Example:
-        >>> latlong_uv_to_dir(torch.tensor([0.75, 0.5]))  # +X
-        tensor([ 1.0000e+00, -4.3711e-08,  4.3711e-08])
+        >>> latlong_uv_to_dir(torch.tensor([0.75, 0.5]))  # +Z
+        tensor([-4.3711e-08, -4.3711e-08,  1.0000e+00])
     """
     check_tensor("uv", uv)
     check_shape("uv", uv, ("*", 2))
     theta = uv[..., 1] * math.pi
     phi = (uv[..., 0] - 0.5) * (2.0 * math.pi)
-    # Inverse of u = 0.5 + atan2(x, -z) / (2 pi), v = acos(y) / pi.
+    # Inverse of u = 0.5 + atan2(z, x) / (2 pi), v = acos(y) / pi.
     sin_theta = torch.sin(theta)
-    return torch.stack([sin_theta * torch.sin(phi), torch.cos(theta), -sin_theta * torch.cos(phi)], dim=-1)
+    return torch.stack([sin_theta * torch.cos(phi), torch.cos(theta), sin_theta * torch.sin(phi)], dim=-1)
 
 
 def dir_to_latlong_uv(dirs: torch.Tensor) -> torch.Tensor:
@@ -76,8 +82,9 @@ def dir_to_latlong_uv(dirs: torch.Tensor) -> torch.Tensor:
         (..., 2) ``(u, v)`` in [0, 1].
 
     Example:
-        >>> dir_to_latlong_uv(torch.tensor([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]))
+        >>> dir_to_latlong_uv(torch.tensor([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]))
         tensor([[0.5000, 0.5000],
+                [0.2500, 0.5000],
                 [0.5000, 0.0000]])
     """
     check_tensor("dirs", dirs)
@@ -106,7 +113,7 @@ def latlong_solid_angle(
 
 
 def _angles(x: torch.Tensor, y: torch.Tensor, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """``(atan2(x, -z), atan2(sqrt(x^2 + z^2), y))``: azimuth in [-pi, pi], polar angle in [0, pi].
+    """``(atan2(z, x), atan2(sqrt(x^2 + z^2), y))``: azimuth in [-pi, pi], polar angle in [0, pi].
 
     atan2 has a NaN gradient at (0, 0) and sqrt an infinite one at 0, which straight-up normals
     (a floor) and zero vectors (background pixels) hit exactly; the guarded forms keep every
@@ -114,7 +121,7 @@ def _angles(x: torch.Tensor, y: torch.Tensor, z: torch.Tensor) -> tuple[torch.Te
     """
     rho2 = x * x + z * z
     pole = rho2 < 1e-20
-    azimuth = torch.atan2(torch.where(pole, 0.0, x), torch.where(pole, 1.0, -z))
+    azimuth = torch.atan2(torch.where(pole, 0.0, z), torch.where(pole, 1.0, x))
     rho = torch.where(pole, 0.0, torch.sqrt(torch.where(pole, 1.0, rho2)))
     polar = torch.atan2(rho, torch.where(pole & (y * y < 1e-20), 1.0, y))
     return azimuth, polar

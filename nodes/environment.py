@@ -32,7 +32,7 @@ class EnvironmentLightNode(io.ComfyNode):
                     options=[*BUILT_IN, *files],
                     default="built-in: studio",
                     upload=io.UploadType.model,
-                    tooltip="Built-in, or a 2:1 .hdr/.exr in input/.",
+                    tooltip="Built-in, or a 2:1 .hdr/.exr in input/ (centre +X, as Blender, three.js).",
                 ),
                 io.Float.Input(
                     "rotation_deg",
@@ -40,7 +40,7 @@ class EnvironmentLightNode(io.ComfyNode):
                     min=-360.0,
                     max=360.0,
                     step=1.0,
-                    tooltip="Turn the environment about the up axis.",
+                    tooltip="Turn the environment about the up axis (+Y), counter-clockwise seen from above.",
                 ),
                 io.Float.Input(
                     "intensity",

@@ -3,6 +3,7 @@ import math
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 
 from flashtex.cameras import rotation_y
 from flashtex.environments import load_environment, outdoor_environment, studio_environment
@@ -46,24 +47,54 @@ def test_random_directions_round_trip():
     torch.testing.assert_close(back, d, atol=1e-12, rtol=0)
 
 
-def test_image_centre_is_minus_z_row_zero_is_up():
-    uv = dir_to_latlong_uv(unit([0, 0, -1], [0, 1, 0], [0, -1, 0], [1, 0, 0], [-1, 0, 0], [0, 0, 1]))
-    expected = torch.tensor([[0.5, 0.5], [0.5, 0.0], [0.5, 1.0], [0.75, 0.5], [0.25, 0.5], [1.0, 0.5]])
+def three_equirect_uv(d: torch.Tensor) -> torch.Tensor:
+    """three.js's ``equirectUv`` (src/renderers/shaders/ShaderChunk/common.glsl.js), written out:
+    ``u = atan(d.z, d.x) / (2 pi) + 0.5``, ``v = asin(d.y) / pi + 0.5`` with v = 0 the bottom row;
+    here flipped to this library's v = 0 top row."""
+    u = torch.atan2(d[..., 2], d[..., 0]) / (2 * math.pi) + 0.5
+    v = torch.asin(d[..., 1].clamp(-1, 1)) / math.pi + 0.5
+    return torch.stack([u, 1.0 - v], dim=-1)
+
+
+def test_texel_directions_follow_three_js_equirect_uv_both_ways():
+    g = torch.Generator().manual_seed(0)
+    d = F.normalize(torch.randn(2000, 3, generator=g, dtype=torch.float64), dim=-1)
+    d = d[d[:, :2].abs().sum(-1) > 1e-3]  # away from the seam at -X, where u wraps 0 <-> 1
+    d = d[(d[:, 2].abs() > 1e-3) | (d[:, 0] > 0)]
+    torch.testing.assert_close(dir_to_latlong_uv(d), three_equirect_uv(d), atol=1e-9, rtol=0)
+    uv = torch.rand(2000, 2, generator=g, dtype=torch.float64) * 0.98 + 0.01
+    torch.testing.assert_close(three_equirect_uv(latlong_uv_to_dir(uv)), uv, atol=1e-9, rtol=0)
+
+
+def test_image_centre_is_plus_x_u_three_quarters_is_plus_z_row_zero_is_up():
+    uv = dir_to_latlong_uv(unit([1, 0, 0], [0, 0, 1], [0, 0, -1], [0, 1, 0], [0, -1, 0], [-1, 0, 0]))
+    expected = torch.tensor([[0.5, 0.5], [0.75, 0.5], [0.25, 0.5], [0.5, 0.0], [0.5, 1.0], [1.0, 0.5]])
     torch.testing.assert_close(uv, expected)
     d = latlong_to_dir(64, 128)
     assert d[0, :, 1].min() > 0.99  # row 0 looks straight up
     assert d[-1, :, 1].max() < -0.99
     torch.testing.assert_close(
-        d[31:33, 63:65].mean(dim=(0, 1)), torch.tensor([0.0, 0.0, -1.0]), atol=1e-3, rtol=0
+        d[31:33, 63:65].mean(dim=(0, 1)), torch.tensor([1.0, 0.0, 0.0]), atol=1e-3, rtol=0
     )
 
 
-def test_a_bright_centre_texel_is_seen_towards_minus_z():
+def test_a_bright_centre_texel_is_seen_towards_plus_x():
     image = torch.zeros(16, 32, 3)
     image[7:9, 15:17] = 1.0
     light = EnvironmentLight(image)
-    seen = light.radiance(unit([0, 0, -1], [0, 0, 1], [1, 0, 0]))
-    torch.testing.assert_close(seen[:, 0], torch.tensor([1.0, 0.0, 0.0]))
+    seen = light.radiance(unit([1, 0, 0], [-1, 0, 0], [0, 0, -1], [0, 0, 1]))
+    torch.testing.assert_close(seen[:, 0], torch.tensor([1.0, 0.0, 0.0, 0.0]))
+
+
+def test_a_blender_hdri_with_one_bright_spot_at_plus_x_lights_the_plus_x_side_of_a_sphere():
+    # Blender's equirectangular layout: the spot at the image centre is Blender's (and glTF's) +X.
+    image = torch.full((64, 128, 3), 0.01)
+    image[30:34, 62:66] = 500.0
+    light = EnvironmentLight(image)
+    normals = unit([1, 0, 0], [-1, 0, 0], [0, 0, 1], [0, 0, -1], [0, 1, 0])
+    rgb = shade(normals, normals, torch.ones(5, 3), torch.zeros(5, 1), torch.ones(5, 1), light)[:, 0]
+    lit, dark = float(rgb[0]), float(rgb[1:].max())
+    assert lit > 20 * dark, rgb
 
 
 @pytest.mark.parametrize("h", [1, 7, 64])
