@@ -9,6 +9,12 @@ in; roughness 0.5, metallic 0). Render 8 held-out views of both bakes and of the
 display sRGB, masked to the object). Prints one table.
 
     .venv/bin/python bench/bench_fidelity.py [--iterations 200] [--resolution 256]
+
+``--blender``: the same question asked of an independent renderer, Blender Cycles, which renders
+the ground truth (the references and the held-out views) and the pack's GLBs
+(``bench/blender_fidelity.py``; set up Blender once with ``bash scripts/setup_blender.sh``).
+
+    .venv/bin/python bench/bench_fidelity.py --blender [--iterations 400] [--samples 64]
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ import torch
 import trimesh
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from flashtex.bake import TextureMaps, bake_field, ensure_uv, fill_gutters, surface_points  # noqa: E402
 from flashtex.cameras import canonical_cameras, orbit_cameras  # noqa: E402
@@ -141,7 +148,26 @@ def main() -> None:
     ap.add_argument("--resolution", type=int, default=256)
     ap.add_argument("--texture", type=int, default=1024)
     ap.add_argument("--only", default="", help="run only the mesh with this name (vase, chain, mushroom)")
+    ap.add_argument(
+        "--blender", action="store_true", help="ground truth and results rendered by Blender Cycles"
+    )
+    ap.add_argument("--samples", type=int, default=64, help="--blender: Cycles samples per pixel")
+    ap.add_argument("--held-out", type=int, default=6, help="--blender: held-out views")
+    ap.add_argument(
+        "--priors", default=None, help="--blender: weights 'metallic,roughness,bump' (default: the pack's)"
+    )
     args = ap.parse_args()
+    if args.blender:
+        import blender_fidelity
+
+        d = OptimizeConfig()
+        defaults = (d.lambda_metallic_binary, d.lambda_roughness_smooth, d.lambda_bump)
+        priors = tuple(float(x) for x in args.priors.split(",")) if args.priors else defaults
+        settings = blender_fidelity.Settings(
+            args.iterations, args.resolution, args.texture, args.samples, args.held_out, args.only, priors
+        )
+        blender_fidelity.print_table(blender_fidelity.run(settings, back_project), settings)
+        return
     train_light = EnvironmentLight(studio_environment())
     other_light = EnvironmentLight(outdoor_environment())
     cams, held = canonical_cameras(), held_out_cameras()

@@ -49,6 +49,10 @@ class OptimizeConfig:
     lambda_recon: float = 1000.0
     ssim_weight: float = 0.2
     lambda_reg: float = 10.0
+    # Material priors (flashtex.material_priors): what one light cannot decide.
+    lambda_metallic_binary: float = 0.0
+    lambda_roughness_smooth: float = 0.0
+    lambda_bump: float = 0.0
     reg_offset: float = 0.01
     reg_points: int = 16384
     seed: int = 0

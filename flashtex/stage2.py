@@ -19,6 +19,7 @@ import torch
 from .cameras import Cameras, canonical_cameras
 from .environments import default_light
 from .envlight import EnvironmentLight
+from .material_priors import prior_terms
 from .mesh import Mesh
 from .optimize import (
     AlbedoSmoothnessTerm,
@@ -84,6 +85,10 @@ def train_texture(
     light = (light if light is not None else default_light()).to(device)
     rm = mesh.to(device) if isinstance(mesh, RenderMesh) else RenderMesh.from_mesh(mesh, device)
     terms: list = [ReconstructionTerm(references.to(device), cameras, light), AlbedoSmoothnessTerm(rm)]
+    priors, kinds = prior_terms(
+        rm, config.lambda_metallic_binary, config.lambda_roughness_smooth, config.lambda_bump
+    )
+    terms += priors
     if guidance is not None:
         terms.append(SDSTerm(guidance, light, sds or SDSConfig(), canonical=cameras))
     schedule = Schedule(warmup=warmup, alternate=guidance is not None)
@@ -96,7 +101,7 @@ def train_texture(
                 preview = _preview(terms, losses)
             on_step(step, total, preview)
 
-    return optimize_field(field, rm, terms, config, schedule, on_step=report)
+    return optimize_field(field, rm, terms, config, schedule, kinds=kinds, on_step=report)
 
 
 def _preview(terms: list, ran: dict) -> torch.Tensor | None:

@@ -209,6 +209,30 @@ class SDSOptimize(io.ComfyNode):
                     max=1e5,
                 ),
                 io.Float.Input(
+                    "lambda_metallic_binary",
+                    tooltip="Pulls metallic to 0 or 1 (one light cannot tell dark paint from dull metal).",
+                    default=D.lambda_metallic_binary,
+                    min=0.0,
+                    max=1e4,
+                    optional=True,
+                ),
+                io.Float.Input(
+                    "lambda_roughness_smooth",
+                    tooltip="Keeps roughness smooth over the surface.",
+                    default=D.lambda_roughness_smooth,
+                    min=0.0,
+                    max=1e4,
+                    optional=True,
+                ),
+                io.Float.Input(
+                    "lambda_bump",
+                    tooltip="Keeps the bump (normal map) flat where the references do not ask for relief.",
+                    default=D.lambda_bump,
+                    min=0.0,
+                    max=1e4,
+                    optional=True,
+                ),
+                io.Float.Input(
                     "jitter_deg",
                     tooltip="Random camera jitter at the reference views, degrees (absorbs misalignment).",
                     default=D.jitter_deg,
@@ -262,6 +286,9 @@ class SDSOptimize(io.ComfyNode):
         prompt="",
         cfg=50.0,
         warmup=WARMUP,
+        lambda_metallic_binary=D.lambda_metallic_binary,
+        lambda_roughness_smooth=D.lambda_roughness_smooth,
+        lambda_bump=D.lambda_bump,
         **sds_knobs,
     ) -> io.NodeOutput:
         if not isinstance(texture, torch.nn.Module):
@@ -288,6 +315,9 @@ class SDSOptimize(io.ComfyNode):
                 lambda_reg=lambda_reg,
                 jitter_deg=jitter_deg,
                 seed=seed,
+                lambda_metallic_binary=lambda_metallic_binary,
+                lambda_roughness_smooth=lambda_roughness_smooth,
+                lambda_bump=lambda_bump,
             )
             plan = f"SDS after {warmup} warm-up steps" if model is not None else "reference views only"
             logging.info(f"{NAME}: {iterations} iterations at {resolution}^2 on {device}, {plan}")

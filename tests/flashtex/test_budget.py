@@ -37,7 +37,8 @@ def test_check_fits_message_says_asked_free_and_what_to_lower():
     with pytest.raises(MemoryBudgetError) as info:
         check_fits("a bake at 4096x4096", bake_bytes(4096), 2**30, "memory on cuda:0", "the resolution")
     assert str(info.value) == (
-        "a bake at 4096x4096 needs about 4.38 GiB of memory on cuda:0, but 1 GiB is free; lower the resolution"
+        "a bake at 4096x4096 needs about 4.38 GiB of memory on cuda:0, but 1 GiB is free; "
+        "lower the resolution"
     )
     assert isinstance(info.value, ValueError)
 

@@ -1,0 +1,123 @@
+"""Priors for what one light cannot decide: the loss terms that make materials separate.
+
+Under a single environment light, a darker albedo with a little metal and more roughness can
+render like the true dielectric; reconstruction alone drifts into such mixtures (metallic
+0.1-0.25 on a purely dielectric asset, roughness biased up, a speckled bump on a smooth one).
+Each term here is a :class:`flashtex.optimize.LossTerm` to run as kind ``"reg"`` (every step;
+:func:`prior_terms` gives them with their kinds), evaluated on random surface points of the mesh
+(CPU draws from the run's generator):
+
+* :class:`MetallicBinaryTerm`: ``w * mean(m (1 - m))``: 0 at m = 0 or 1, largest at 0.5, so
+  metallic goes to one end unless the references need a mix (real materials are metal or not).
+* :class:`RoughnessSmoothnessTerm`: ``w * mean |r(p) - r(p + delta)|^2``, delta ~ N(0, s^2)
+  per axis: roughness varies slowly over a surface.
+* :class:`BumpTerm`: ``w * mean |n_ts - (0, 0, 1)|^2``: the tangent-space normal stays flat
+  where the references do not ask for relief.
+
+Fields follow :mod:`flashtex.field`: ``metallic`` and ``roughness`` (P, 1) in [0, 1],
+``normal`` (P, 3) unit tangent-space normals, (0, 0, 1) flat.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from . import draws
+from .render import RenderMesh
+from .sampling import SurfaceSampler
+
+PRIOR_POINTS = 8192
+SMOOTHNESS_OFFSET = 0.01
+
+
+class _SurfacePoints:
+    """(P, 3) random points on the mesh, drawn from the step's generator on the mesh's device."""
+
+    def __init__(self, mesh: RenderMesh, points: int) -> None:
+        if points < 1:
+            raise ValueError(f"points must be >= 1. Got {points}")
+        self.sampler, self.points = SurfaceSampler(mesh.v_pos, mesh.t_pos_idx), points
+
+    def draw(self, generator: torch.Generator) -> torch.Tensor:
+        return self.sampler.points(*self.sampler.sample(self.points, generator))
+
+
+class MetallicBinaryTerm(_SurfacePoints):
+    """``weight * mean(m (1 - m))`` over random surface points (None when ``weight`` is 0).
+
+    Example:
+        >>> from flashtex.procedural import ProceduralField
+        >>> from flashtex.render import RenderMesh
+        >>> import numpy as np
+        >>> tri = RenderMesh(torch.tensor([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]]), torch.tensor([[0, 1, 2]]),
+        ...                  torch.tensor([[0.0, 0, 1]] * 3))
+        >>> term = MetallicBinaryTerm(tri, weight=1.0, points=16)
+        >>> float(term.loss(ProceduralField(metallic=0.5), torch.Generator().manual_seed(0)))
+        0.25
+    """
+
+    name = "metallic_binary"
+
+    def __init__(self, mesh: RenderMesh, weight: float, points: int = PRIOR_POINTS) -> None:
+        super().__init__(mesh, points)
+        self.weight = float(weight)
+
+    def loss(self, field, generator: torch.Generator) -> torch.Tensor:
+        m = field(self.draw(generator))["metallic"]
+        return self.weight * (m * (1.0 - m)).mean()
+
+    def __call__(self, ctx) -> torch.Tensor | None:
+        return None if self.weight <= 0 else self.loss(ctx.field, ctx.generator)
+
+
+class RoughnessSmoothnessTerm(_SurfacePoints):
+    """``weight * mean |r(p) - r(p + delta)|^2``, delta ~ N(0, ``offset``^2) per axis."""
+
+    name = "roughness_smooth"
+
+    def __init__(
+        self, mesh: RenderMesh, weight: float, points: int = PRIOR_POINTS, offset: float = SMOOTHNESS_OFFSET
+    ) -> None:
+        super().__init__(mesh, points)
+        self.weight, self.offset = float(weight), float(offset)
+
+    def loss(self, field, generator: torch.Generator) -> torch.Tensor:
+        p = self.draw(generator)
+        q = p + draws.normal(p.shape, generator, p.device) * self.offset
+        a, b = field(torch.cat([p, q]))["roughness"].chunk(2)
+        return self.weight * ((a - b) ** 2).mean()
+
+    def __call__(self, ctx) -> torch.Tensor | None:
+        return None if self.weight <= 0 else self.loss(ctx.field, ctx.generator)
+
+
+class BumpTerm(_SurfacePoints):
+    """``weight * mean |n_ts - (0, 0, 1)|^2`` of the tangent-space normal at random points."""
+
+    name = "bump"
+
+    def __init__(self, mesh: RenderMesh, weight: float, points: int = PRIOR_POINTS) -> None:
+        super().__init__(mesh, points)
+        self.weight = float(weight)
+
+    def loss(self, field, generator: torch.Generator) -> torch.Tensor:
+        n = field(self.draw(generator))["normal"]
+        flat = torch.zeros_like(n)
+        flat[..., 2] = 1.0
+        return self.weight * ((n - flat) ** 2).sum(-1).mean()
+
+    def __call__(self, ctx) -> torch.Tensor | None:
+        return None if self.weight <= 0 else self.loss(ctx.field, ctx.generator)
+
+
+def prior_terms(
+    mesh: RenderMesh, metallic_binary: float, roughness_smooth: float, bump: float
+) -> tuple[list, dict]:
+    """The three terms with these weights, and their ``kinds`` for
+    :func:`~flashtex.optimize.optimize_field` (all ``"reg"``)."""
+    terms = [
+        MetallicBinaryTerm(mesh, metallic_binary),
+        RoughnessSmoothnessTerm(mesh, roughness_smooth),
+        BumpTerm(mesh, bump),
+    ]
+    return terms, {t.name: "reg" for t in terms}
