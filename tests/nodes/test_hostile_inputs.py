@@ -13,15 +13,14 @@ import math
 import time
 
 import pytest
-import requests
 import trimesh
 from comfy_server import PromptResult
 from graphs import hash_grid, load_mesh, node, sds_optimize
+from hostile import HOSTILE, queue_json, refused_inputs
 
 PACK_PREFIX = "FlashTex"
 # Nodes whose FLOAT inputs are tested with the tiny diffusion models in test_sds_nodes.py.
 TESTED_WITH_MODELS = {"FlashTexLightControlNetApply"}
-HOSTILE = [math.nan, math.inf, -math.inf]
 
 
 @pytest.fixture(scope="module")
@@ -71,32 +70,6 @@ def base_graph(mesh_file: str) -> dict:
         "11": node("FlashTexRenderTurntable", mesh=["10", 1], texture=["10", 0], **turntable),
         "12": node("PreviewImage", images=["11", 0]),
     }
-
-
-def queue_json(comfy, graph: dict) -> tuple[dict, PromptResult | None]:
-    """Queue ``graph`` with NaN and infinity written as JSON tokens, as a hostile client may.
-
-    Returns ``POST /prompt``'s answer and, when something was queued, how it ended. ComfyUI runs
-    the outputs whose branch validated and lists the others' errors in ``node_errors``."""
-    body = json.dumps({"prompt": graph, "client_id": "hostile"}, allow_nan=True)
-    r = requests.post(
-        comfy.url + "/prompt", data=body, headers={"Content-Type": "application/json"}, timeout=60
-    )
-    answer = r.json()
-    return answer, comfy.wait(answer["prompt_id"], timeout_s=120) if r.status_code == 200 else None
-
-
-def refused_inputs(answer: dict, result: PromptResult | None, node_id: str) -> list[str]:
-    """The inputs a refusal of ``node_id`` names: from validation errors (one entry per error)
-    or from the execution error's message (``"<node>: <input> must be ..."``)."""
-    errors = answer.get("node_errors") or {}
-    if errors:
-        assert list(errors) == [node_id], errors
-        return [e["extra_info"]["input_name"] for e in errors[node_id]["errors"]]
-    assert result is not None and not result.ok, "the prompt ran"
-    assert result.error["node_id"] == node_id, result.error
-    message = result.error["exception_message"]
-    return [message.split(": ", 1)[1].split(" ")[0]]
 
 
 def float_inputs(info: dict) -> list[tuple[str, str]]:

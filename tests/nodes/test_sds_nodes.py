@@ -14,6 +14,7 @@ import sd_test_models
 import trimesh
 from gltf_check import assert_valid
 from graphs import bake_uv, export_glb, hash_grid, light_controlnet, load_mesh, node, sds_optimize
+from hostile import HOSTILE, queue_json, refused_inputs
 
 UNET = "flashtex_test_unet.safetensors"
 CONTROLNET = "flashtex_test_lightcontrolnet.safetensors"
@@ -149,8 +150,6 @@ def test_controlled_conditioning_without_sds_control_is_a_node_error(comfy, mode
 
 @pytest.mark.parametrize("name", ["strength", "start_percent", "end_percent"])
 def test_light_controlnet_refuses_nan_and_infinity_naming_the_input(comfy, models, ball, name):
-    from test_hostile_inputs import HOSTILE, queue_json, refused_inputs
-
     for value in HOSTILE:
         g = graph(ball, "flashtex/hostile")
         g["9"]["inputs"][name] = value
