@@ -45,7 +45,7 @@ def _mesh(parts: list[trimesh.Trimesh], name: str) -> Mesh:
     v = np.concatenate([p.vertices for p in parts])
     offsets = np.cumsum([0] + [len(p.vertices) for p in parts[:-1]])
     f = np.concatenate([p.faces + o for p, o in zip(parts, offsets, strict=True)])
-    v, f, _ = weld_vertices(v, f)
+    v, f, _, _ = weld_vertices(v, f)
     v, to_world = normalize_mesh(v)
     return Mesh(v, f, None, to_world, name)
 

@@ -4,7 +4,9 @@ What is written, per the glTF 2.0 specification:
 
 * POSITION, NORMAL, TANGENT (xyz + handedness w, :mod:`flashtex.tangents`), TEXCOORD_0 (glTF
   convention, as stored), uint32 indices; positions mapped back to the source file's units and
-  placement with ``Mesh.to_world`` (glTF axes, +Y up).
+  placement with ``Mesh.to_world`` (glTF axes, +Y up), normals (``flashtex.mesh.mesh_normals``:
+  the loaded file's own, or crease-split) and tangents with its linear part (inverse transpose
+  for normals), renormalised.
 * ``baseColorTexture``: albedo encoded to sRGB 8-bit PNG (glTF says base colour is sRGB).
 * ``metallicRoughnessTexture``: linear PNG, G = roughness, B = metallic (R unused, 255).
 * ``normalTexture``: linear PNG, tangent-space normal encoded as ``0.5 * n + 0.5``.
@@ -21,7 +23,7 @@ import numpy as np
 
 from .bake import BakedMesh
 from .color import linear_to_srgb
-from .mesh import vertex_normals
+from .mesh import mesh_normals
 from .tangents import vertex_tangents
 
 _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
@@ -74,7 +76,7 @@ def glb_bytes(baked: BakedMesh, name: str | None = None, extras: dict | None = N
     linear = mesh.to_world[:3, :3]
     if np.linalg.det(linear) <= 0:
         raise ValueError("to_world must not mirror or collapse the mesh")
-    v_nrm_local = vertex_normals(mesh.v_pos, mesh.t_pos_idx)
+    v_nrm_local = mesh_normals(mesh)
     tangent_local = vertex_tangents(mesh.v_pos, v_nrm_local, mesh.v_uv, mesh.t_pos_idx)
     pos = mesh.v_pos.astype(np.float64) @ linear.T + mesh.to_world[:3, 3]
     nrm = v_nrm_local.astype(np.float64) @ np.linalg.inv(linear)

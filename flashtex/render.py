@@ -19,7 +19,7 @@ import torch.nn.functional as F
 from .cameras import Cameras
 from .checks import check_choice, check_same_device, check_shape
 from .devices import concrete
-from .mesh import Mesh, vertex_normals
+from .mesh import Mesh, mesh_normals
 from .raster import Visibility, check_mesh, downsample, interpolate, rasterize
 from .shading import perturb_normal, shade
 from .tangents import vertex_tangents
@@ -32,14 +32,15 @@ MAX_RENDER_SIZE = 4096  # pixels per side of one view's render, supersampling in
 
 @dataclass(frozen=True)
 class RenderMesh:
-    """A mesh as torch tensors for rendering, with smooth normals and (with UVs) tangents.
+    """A mesh as torch tensors for rendering, with vertex normals and (with UVs) tangents.
 
     The geometry is checked once, when the mesh is made (:func:`flashtex.raster.check_mesh`), so
     rendering it never reads values back from the device; :meth:`to` moves it without a check.
 
     Attributes:
         v_pos: (V, 3) float32 normalised positions; t_pos_idx: (F, 3) int64.
-        v_nrm: (V, 3) float32 unit area-weighted vertex normals.
+        v_nrm: (V, 3) float32 unit vertex normals (:func:`flashtex.mesh.mesh_normals`: the
+            file's or crease-split ones of a loaded mesh, hard edges kept).
         v_uv: (V, 2) float32 glTF UVs or None; v_tan: (V, 4) float32 tangents or None.
         All on one device.
 
@@ -81,8 +82,8 @@ class RenderMesh:
 
     @staticmethod
     def from_mesh(mesh: Mesh, device: torch.device | str = "cpu") -> RenderMesh:
-        """Tensors of ``mesh`` on ``device``: smooth normals, and tangents when it has UVs."""
-        n = vertex_normals(mesh.v_pos, mesh.t_pos_idx)
+        """Tensors of ``mesh`` on ``device``: its normals (``mesh_normals``), tangents with UVs."""
+        n = mesh_normals(mesh)
         uv = tan = None
         if mesh.v_uv is not None:
             uv = torch.from_numpy(mesh.v_uv.astype("float32"))

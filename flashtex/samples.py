@@ -36,6 +36,6 @@ def vase_mesh(sections: int = 64) -> Mesh:
     v = np.concatenate([p.vertices for p in parts])
     offsets = np.cumsum([0] + [len(p.vertices) for p in parts[:-1]])
     f = np.concatenate([p.faces + o for p, o in zip(parts, offsets, strict=True)])
-    v, f, _ = weld_vertices(v, f)
+    v, f, _, _ = weld_vertices(v, f)
     v_norm, to_world = normalize_mesh(v, up_axis="+Z")
     return Mesh(v_norm, f, None, to_world, "vase")

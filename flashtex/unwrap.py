@@ -19,7 +19,7 @@ import sys
 
 import numpy as np
 
-from .mesh import Mesh
+from .mesh import Mesh, weld_indices
 
 _log = logging.getLogger("flashtex")
 _WORKER = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_xatlas_worker.py")
@@ -72,24 +72,34 @@ def unwrap_uv(
             0 charts the whole mesh in one piece. A failed attempt is retried with smaller parts.
         timeout_s: give up on one xatlas attempt after this many seconds.
 
+    xatlas sees the mesh welded by position, so a hard edge (one position, two normals) or an
+    old UV seam does not cut a chart; each output vertex is then one (chart vertex, input
+    vertex) pair, which keeps the input's normals and colours (``v_nrm``, ``v_color``).
+
     Returns:
         A new :class:`Mesh` with vertices split at chart seams and ``v_uv`` (V', 2) in [0, 1]
-        (glTF convention: origin top-left), same ``to_world``.
+        (glTF convention: origin top-left), same ``to_world``, normals and vertex colours.
 
     Raises:
         UnwrapError: when xatlas crashed or timed out, even after retrying with smaller parts.
     """
     centroids = mesh.v_pos[mesh.t_pos_idx].mean(axis=1)
+    keep, t_welded = weld_indices(mesh.v_pos, mesh.t_pos_idx)
     errors = []
     for size in _attempt_sizes(faces_per_part, mesh.num_faces):
         part = split_faces(centroids, size)
         try:
-            vmapping, t_pos_idx, v_uv = _run_worker(mesh, part, resolution, padding, timeout_s)
+            _, t_chart, v_uv = _run_worker(mesh.v_pos[keep], t_welded, part, resolution, padding, timeout_s)
         except UnwrapError as exc:
             errors.append(f"parts of {size} faces: {exc}")
             _log.warning("xatlas on %s, parts of %d faces: %s; retrying smaller", mesh.name, size, exc)
             continue
-        return mesh.with_uv(mesh.v_pos[vmapping], t_pos_idx, v_uv, vmapping)
+        # Faces come back in input order: corner (f, k) is chart vertex t_chart[f, k] and input
+        # vertex t_pos_idx[f, k]; one output vertex per distinct pair.
+        pairs = np.stack([t_chart.reshape(-1), mesh.t_pos_idx.reshape(-1)], axis=1)
+        unique, inverse = np.unique(pairs, axis=0, return_inverse=True)
+        vmapping, t_pos_idx = unique[:, 1], inverse.reshape(-1, 3).astype(np.int64)
+        return mesh.with_uv(mesh.v_pos[vmapping], t_pos_idx, v_uv[unique[:, 0]], vmapping)
     raise UnwrapError("xatlas failed on every attempt (" + "; ".join(errors) + ")")
 
 
@@ -100,13 +110,18 @@ def _attempt_sizes(faces_per_part: int, num_faces: int) -> list[int]:
 
 
 def _run_worker(
-    mesh: Mesh, part: np.ndarray, resolution: int, padding: int, timeout_s: float
+    v_pos: np.ndarray,
+    t_pos_idx: np.ndarray,
+    part: np.ndarray,
+    resolution: int,
+    padding: int,
+    timeout_s: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     request = io.BytesIO()
     np.savez(
         request,
-        v_pos=mesh.v_pos.astype(np.float32),
-        t_pos_idx=mesh.t_pos_idx.astype(np.uint32),
+        v_pos=v_pos.astype(np.float32),
+        t_pos_idx=t_pos_idx.astype(np.uint32),
         part=part,
         padding=np.int64(padding),
         resolution=np.int64(resolution),
