@@ -82,3 +82,57 @@ def two_part_scene() -> trimesh.Scene:
     scale = np.diag([2.0, 2.0, 2.0, 1.0])
     scene.add_geometry(trimesh.creation.box((1, 1, 1)), node_name="b", transform=scale)
     return scene
+
+
+def hard_cube() -> trimesh.Trimesh:
+    """The UV box (24 vertices, 4 per side) with per-face vertex normals: every edge hard."""
+    src = box_with_uv()
+    normals = np.repeat(src.face_normals[::2], 4, axis=0)  # two triangles per side, in order
+    return trimesh.Trimesh(src.vertices, src.faces, vertex_normals=normals, visual=src.visual, process=False)
+
+
+def hard_cylinder(sections: int = 8) -> trimesh.Trimesh:
+    """A Y-axis cylinder (radius 1, y in [-1, 1]) with smooth radial side normals and flat caps.
+
+    With 8 sections the side's faces meet at 45 degrees: a crease split at 30 degrees would make
+    them faceted, so only the file's normals give the smooth side. UVs: the side in the top half
+    (seam copies at u = 0 and u = 1), the caps as discs in the bottom half.
+    """
+    angle = np.linspace(0.0, 2.0 * np.pi, sections + 1)
+    cos, sin = np.cos(angle), np.sin(angle)
+    verts, normals, uvs, faces = [], [], [], []
+    for y, v in ((-1.0, 0.48), (1.0, 0.02)):  # side rings, seam vertex repeated
+        for k in range(sections + 1):
+            verts.append((cos[k], y, sin[k]))
+            normals.append((cos[k], 0.0, sin[k]))
+            uvs.append((0.01 + 0.98 * k / sections, v))
+    ring = sections + 1
+    for k in range(sections):
+        a, b, c, d = k, k + 1, ring + k + 1, ring + k
+        faces += [(a, b, c), (a, c, d)]
+    for y, cu in ((-1.0, 0.25), (1.0, 0.75)):  # caps: centre, then rim
+        centre = len(verts)
+        verts.append((0.0, y, 0.0))
+        normals.append((0.0, y, 0.0))
+        uvs.append((cu, 0.75))
+        for k in range(sections):
+            verts.append((cos[k], y, sin[k]))
+            normals.append((0.0, y, 0.0))
+            uvs.append((cu + 0.2 * cos[k], 0.75 + 0.2 * sin[k]))
+        faces += [(centre, centre + 1 + k, centre + 1 + (k + 1) % sections) for k in range(sections)]
+    verts, normals, faces = np.array(verts), np.array(normals), np.array(faces)
+    # Wind every triangle counter-clockwise seen from outside (its corners' normals).
+    tri = verts[faces]
+    face_n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    flip = (face_n * normals[faces].sum(axis=1)).sum(axis=1) < 0
+    faces[flip] = faces[flip][:, ::-1]
+    visual = trimesh.visual.TextureVisuals(uv=np.array(uvs))
+    return trimesh.Trimesh(verts, faces, vertex_normals=normals, visual=visual, process=False)
+
+
+def write_glb_with_normals(mesh: trimesh.Trimesh, path: Path, transform: np.ndarray | None = None) -> Path:
+    """``mesh`` as a GLB with its NORMAL attribute, under a node with ``transform`` (4, 4)."""
+    scene = trimesh.Scene()
+    scene.add_geometry(mesh, node_name="part", transform=np.eye(4) if transform is None else transform)
+    path.write_bytes(scene.export(file_type="glb", include_normals=True))
+    return path

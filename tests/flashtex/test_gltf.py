@@ -5,10 +5,10 @@ import pygltflib
 import pytest
 import trimesh
 from gltf_check import assert_valid
-from meshes import box_with_uv
+from meshes import box_with_uv, hard_cube, hard_cylinder, write_glb_with_normals
 from PIL import Image
 
-from flashtex.bake import BakedMesh, bake_field, ensure_uv
+from flashtex.bake import BakedMesh, TextureMaps, bake_field, ensure_uv
 from flashtex.color import linear_to_srgb, srgb_to_linear
 from flashtex.gltf import encode_maps, write_glb
 from flashtex.mesh import load_mesh, up_axis_rotation
@@ -129,3 +129,51 @@ def test_maps_from_a_mesh_without_texture_is_a_clear_error():
     plain = Mesh(np.eye(3, dtype=np.float32), np.array([[0, 1, 2]]), name="tri")
     with pytest.raises(ValueError, match="'tri' has no UV-mapped base-colour texture"):
         maps_from_mesh(plain)
+
+
+def glb_vertices(path) -> tuple[np.ndarray, np.ndarray]:
+    """(V, 3) POSITION and NORMAL of the GLB's single primitive, read from its buffer."""
+    g = pygltflib.GLTF2().load(str(path))
+    blob = g.binary_blob()
+    attributes = g.meshes[0].primitives[0].attributes
+
+    def read(index):
+        acc = g.accessors[index]
+        view = g.bufferViews[acc.bufferView]
+        start = view.byteOffset + (acc.byteOffset or 0)
+        return np.frombuffer(blob[start : start + 12 * acc.count], np.float32).reshape(-1, 3)
+
+    return read(attributes.POSITION).astype(np.float64), read(attributes.NORMAL).astype(np.float64)
+
+
+def constant_maps(res: int = 8) -> TextureMaps:
+    grey = np.full((res, res, 1), 0.5, np.float32)
+    flat = np.broadcast_to(np.array([0.0, 0.0, 1.0], np.float32), (res, res, 3)).copy()
+    return TextureMaps(np.repeat(grey, 3, -1), grey, 0 * grey, flat, np.ones((res, res), bool))
+
+
+def unmatched(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest distance from a row of ``a`` (position + normal, 6 values) to its nearest in ``b``."""
+    return float(np.sqrt(((a[:, None] - b[None]) ** 2).sum(-1)).min(1).max())
+
+
+@pytest.mark.parametrize("up_axis", ["+Y", "+Z"])
+@pytest.mark.parametrize("make", [hard_cube, hard_cylinder])
+def test_file_normals_are_exported_back(tmp_path, make, up_axis):
+    # A node transform that rotates and scales unevenly: normals move by its inverse transpose.
+    linear = trimesh.transformations.rotation_matrix(0.6, [1, 2, 3])[:3, :3] @ np.diag([2.0, 1.0, 0.5])
+    transform = np.eye(4)
+    transform[:3, :3], transform[:3, 3] = linear, [4.0, -2.0, 1.0]
+    src = make()
+    path = write_glb_with_normals(src, tmp_path / "src.glb", transform)
+    mesh = load_mesh(path, up_axis=up_axis)
+    out = write_glb(BakedMesh(mesh, constant_maps()), tmp_path / "out.glb")
+    rot = up_axis_rotation(up_axis)  # the export stands the mesh upright in glTF (+Y up)
+    pos = (np.asarray(src.vertices) @ linear.T + transform[:3, 3]) @ rot.T
+    nrm = np.asarray(src.vertex_normals) @ np.linalg.inv(linear) @ rot.T
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    got_pos, got_nrm = glb_vertices(out)
+    assert len(got_pos) == len(pos)  # nothing welded across a hard edge, nothing split
+    assert np.abs(np.linalg.norm(got_nrm, axis=1) - 1).max() < 1e-6
+    want, got = np.concatenate([pos, nrm], 1), np.concatenate([got_pos, got_nrm], 1)
+    assert unmatched(got, want) < 1e-4 and unmatched(want, got) < 1e-4

@@ -2,12 +2,13 @@ import numpy as np
 import pytest
 import torch
 import trimesh
+from meshes import hard_cube, hard_cylinder, write_glb_with_normals
 
 from flashtex.bake import bake_field, ensure_uv
 from flashtex.cameras import canonical_cameras, orbit_cameras
 from flashtex.environments import studio_environment
 from flashtex.envlight import EnvironmentLight
-from flashtex.mesh import Mesh, normalize_mesh
+from flashtex.mesh import Mesh, load_mesh, normalize_mesh
 from flashtex.procedural import ProceduralField
 from flashtex.render import (
     RenderMesh,
@@ -98,3 +99,44 @@ def test_render_size_is_bounded(sphere, light):
         render_light_condition(
             RenderMesh.from_mesh(sphere), canonical_cameras(), light, 2048, 2048, supersample=4
         )
+
+
+def cube_normals(corners: np.ndarray, face_n: np.ndarray) -> np.ndarray:
+    return np.repeat(face_n[:, None], 3, axis=1)
+
+
+def cylinder_normals(corners: np.ndarray, face_n: np.ndarray) -> np.ndarray:
+    radial = corners * [1.0, 0.0, 1.0]  # the axis is y through the origin (centred bbox)
+    radial /= np.maximum(np.linalg.norm(radial, axis=-1, keepdims=True), 1e-12)
+    cap = np.abs(face_n[:, 1]) > 0.99
+    return np.where(cap[:, None, None], face_n[:, None], radial)
+
+
+def lambert(mesh: RenderMesh, cams) -> tuple[torch.Tensor, torch.Tensor]:
+    """(N, H, W) shading of a white Lambert surface under one directional light, and the mask."""
+    surf = surface(mesh, cams, 128, 128)
+    light_dir = torch.nn.functional.normalize(torch.tensor([0.3, 0.8, 0.5]), dim=0)
+    return (surf.normals @ light_dir).clamp(min=0.0), surf.mask
+
+
+@pytest.mark.parametrize(("make", "analytic"), [(hard_cube, cube_normals), (hard_cylinder, cylinder_normals)])
+def test_file_normals_shade_like_the_analytic_normals(tmp_path, make, analytic):
+    mesh = load_mesh(write_glb_with_normals(make(), tmp_path / "m.glb"))
+    # The reference: every triangle its own three vertices, with the surface's exact normals.
+    corners = mesh.v_pos[mesh.t_pos_idx].astype(np.float64)
+    face_n = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    face_n /= np.linalg.norm(face_n, axis=1, keepdims=True)
+    exact = RenderMesh(
+        torch.from_numpy(corners.reshape(-1, 3).astype(np.float32)),
+        torch.arange(3 * mesh.num_faces).reshape(-1, 3),
+        torch.from_numpy(analytic(corners, face_n).reshape(-1, 3).astype(np.float32)),
+    )
+    cams = orbit_cameras([30.0, 150.0, 260.0], [25.0, -20.0, 60.0])
+    got, mask = lambert(RenderMesh.from_mesh(mesh), cams)
+    want, mask_exact = lambert(exact, cams)
+    inner = mask & mask_exact
+    for axis in (1, 2):  # away from the silhouette
+        for shift in (-2, 2):
+            inner &= torch.roll(mask, shift, dims=axis)
+    assert inner.sum() > 0.1 * mask.numel()
+    assert (got - want)[inner].abs().max() < 1.0 / 255.0
