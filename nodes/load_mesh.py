@@ -49,6 +49,16 @@ class LoadMesh(io.ComfyNode):
                     max=50_000_000,
                     tooltip="Refuse meshes with more triangles than this (decimate big scans first).",
                 ),
+                io.Float.Input(
+                    "crease_angle_deg",
+                    default=30.0,
+                    min=0.0,
+                    max=180.0,
+                    step=1.0,
+                    optional=True,
+                    tooltip="For files without normals: edges sharper than this many degrees shade hard "
+                    "(30 as Blender's auto smooth); 180 smooths everywhere. A file's own normals are kept.",
+                ),
             ],
             outputs=[
                 MESH.Output("mesh", display_name="mesh"),
@@ -73,11 +83,13 @@ class LoadMesh(io.ComfyNode):
         return input_file_digest(mesh_file)
 
     @classmethod
-    def execute(cls, mesh_file: str, up_axis: str, max_faces: int) -> io.NodeOutput:
+    def execute(
+        cls, mesh_file: str, up_axis: str, max_faces: int, crease_angle_deg: float = 30.0
+    ) -> io.NodeOutput:
         with node_errors(NAME):
             path = resolve_inside(folder_paths.get_input_directory(), mesh_file)
             faces = count_faces(path)
             if faces is not None and faces <= max_faces:  # over the limit: load_mesh says so
                 check_memory("cpu", f"loading {faces} triangles", mesh_load_bytes(faces), 0, LOWER)
-            mesh = load_mesh(path, up_axis=up_axis, max_faces=max_faces)
+            mesh = load_mesh(path, up_axis, max_faces, crease_angle_deg)
         return io.NodeOutput(mesh, mesh.num_faces, mesh.v_uv is not None)

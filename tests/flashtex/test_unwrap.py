@@ -1,9 +1,11 @@
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import trimesh
 
 import flashtex.unwrap as unwrap_module
-from flashtex.mesh import Mesh, normalize_mesh
+from flashtex.mesh import Mesh, load_mesh, normalize_mesh
 from flashtex.unwrap import UnwrapError, split_faces, unwrap_uv
 
 
@@ -42,3 +44,14 @@ def test_a_crashing_worker_gives_unwrap_error(tmp_path, monkeypatch):
     monkeypatch.setattr(unwrap_module, "_WORKER", str(worker))
     with pytest.raises(UnwrapError, match="crashed with signal 11"):
         unwrap_uv(mesh_of(trimesh.creation.box()), resolution=256)
+
+
+def test_unwrap_carries_normals_and_colours_over_hard_edges(tmp_path):
+    path = tmp_path / "cube.obj"
+    trimesh.creation.box().export(path, include_normals=False)
+    src = load_mesh(path)  # split at its creases: 24 vertices, face normals
+    src = replace(src, v_color=np.abs(src.v_nrm))  # a colour per side, to follow too
+    out = unwrap_uv(src, resolution=256)
+    np.testing.assert_array_equal(out.v_pos[out.t_pos_idx], src.v_pos[src.t_pos_idx])
+    np.testing.assert_array_equal(out.v_nrm[out.t_pos_idx], src.v_nrm[src.t_pos_idx])
+    np.testing.assert_array_equal(out.v_color[out.t_pos_idx], src.v_color[src.t_pos_idx])
