@@ -8,7 +8,7 @@ from gltf_check import assert_valid
 from meshes import box_with_uv, hard_cube, hard_cylinder, write_glb_with_normals
 from PIL import Image
 
-from flashtex.bake import BakedMesh, TextureMaps, bake_field, ensure_uv
+from flashtex.bake import BakedMesh, TextureMaps, bake_field, ensure_uv, maps_from_mesh
 from flashtex.color import linear_to_srgb, srgb_to_linear
 from flashtex.gltf import encode_maps, write_glb
 from flashtex.mesh import load_mesh, up_axis_rotation
@@ -176,4 +176,21 @@ def test_file_normals_are_exported_back(tmp_path, make, up_axis):
     assert len(got_pos) == len(pos)  # nothing welded across a hard edge, nothing split
     assert np.abs(np.linalg.norm(got_nrm, axis=1) - 1).max() < 1e-6
     want, got = np.concatenate([pos, nrm], 1), np.concatenate([got_pos, got_nrm], 1)
+    assert unmatched(got, want) < 1e-4 and unmatched(want, got) < 1e-4
+
+
+@pytest.mark.parametrize("route", ["mesh_material", "bake", "bake_unwrapped"])
+def test_an_untouched_hard_surface_glb_reexports_its_normals(tmp_path, route):
+    src = hard_cube()
+    image = Image.fromarray(np.full((16, 16, 3), 128, np.uint8))
+    material = trimesh.visual.material.PBRMaterial(baseColorTexture=image)
+    src.visual = trimesh.visual.TextureVisuals(uv=src.visual.uv, material=material)
+    mesh = load_mesh(write_glb_with_normals(src, tmp_path / "src.glb"))
+    if route == "mesh_material":  # MeshMaterial -> ExportGLB
+        baked = maps_from_mesh(mesh)
+    else:  # BakeUV (keeping the file's UVs, or a new xatlas atlas) -> ExportGLB
+        mesh = ensure_uv(mesh, "auto" if route == "bake" else "always", resolution=512)
+        baked = BakedMesh(mesh, bake_field(mesh, ProceduralField("position"), 512))
+    got_pos, got_nrm = glb_vertices(write_glb(baked, tmp_path / "out.glb"))
+    want, got = np.concatenate([src.vertices, src.vertex_normals], 1), np.concatenate([got_pos, got_nrm], 1)
     assert unmatched(got, want) < 1e-4 and unmatched(want, got) < 1e-4
