@@ -247,9 +247,10 @@ def crease_normals(
     length = np.linalg.norm(n_fan, axis=1, keepdims=True)
     n_fan = np.where(length > 1e-20, n_fan / np.maximum(length, 1e-20), np.array([0.0, 1.0, 0.0]))
     # One output vertex per (input vertex, fan): UV-seam copies keep their UVs, fans their normal.
-    pairs = np.stack([t.reshape(-1), fan], axis=1)
-    unique, first, inverse = np.unique(pairs, axis=0, return_index=True, return_inverse=True)
-    return unique[:, 0], inverse.reshape(-1, 3).astype(np.int64), n_fan[unique[:, 1]].astype(np.float32)
+    width = len(n_fan)
+    unique, inverse = np.unique(t.reshape(-1) * width + fan, return_inverse=True)  # (vertex, fan)
+    vmapping, fan_of = np.divmod(unique, width)
+    return vmapping, inverse.reshape(-1, 3).astype(np.int64), n_fan[fan_of].astype(np.float32)
 
 
 def _smooth_fans(pos_id: np.ndarray, face_n: np.ndarray, cos_limit: float) -> np.ndarray:
@@ -259,15 +260,16 @@ def _smooth_fans(pos_id: np.ndarray, face_n: np.ndarray, cos_limit: float) -> np
     a, b = pos_id.reshape(-1), np.roll(pos_id, -1, axis=1).reshape(-1)  # edge k: corner k -> k+1
     ca, cb = corner.reshape(-1), np.roll(corner, -1, axis=1).reshape(-1)
     face = np.repeat(np.arange(num_faces), 3)
-    key = np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1)
-    order = np.lexsort((key[:, 1], key[:, 0]))
+    low, high = np.minimum(a, b), np.maximum(a, b)
+    key = low * (int(pos_id.max()) + 1) + high  # the undirected edge between two positions
+    order = np.argsort(key, kind="stable")
     key = key[order]
     start = np.ones(len(key), bool)
-    start[1:] = (key[1:] != key[:-1]).any(axis=1)
+    start[1:] = key[1:] != key[:-1]
     run = np.cumsum(start) - 1
     count = np.bincount(run)
     # Only an edge with exactly two triangles can be smooth (boundary, non-manifold: sharp).
-    first = np.flatnonzero(start & (count[run] == 2) & (key[:, 0] != key[:, 1]))
+    first = np.flatnonzero(start & (count[run] == 2) & (low[order] != high[order]))
     e, g = order[first], order[first + 1]
     smooth = (face_n[face[e]] * face_n[face[g]]).sum(axis=1) >= cos_limit
     e, g = e[smooth], g[smooth]
