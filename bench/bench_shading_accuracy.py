@@ -1,20 +1,29 @@
 """Benchmark: split-sum shading against a Monte Carlo ground truth, plus construction/shading timings.
 
 A unit sphere seen from a camera on +Z (5 units away) is shaded with :func:`flashtex.shading.shade`
-and with :func:`flashtex.shading.shade_monte_carlo` (brute-force ``brdf_ggx * radiance * n.l``) under
-the same environment, for roughness 0.1 ... 1 and metallic 0 and 1. Printed per case:
+(glTF's BRDF, Sample Viewer style) and with :func:`flashtex.shading.shade_monte_carlo` (brute-force
+``brdf_ggx * radiance * n.l``) under the same environment, for roughness 0.1 ... 1 and metallic 0
+and 1. The Monte Carlo integral weighs the dielectric's diffuse as :func:`shade` does
+(``diffuse_weight="energy"``): these columns measure the split-sum integration. Printed per case:
 
 * ``image``: relative L1 error of the whole sphere image, ``sum |split - mc| / sum |mc|``;
 * ``n.v-wtd``: the same with each pixel weighted by n.v (grazing pixels count less);
 * ``n.v>=0.9``: the same over the pixels within ~26 degrees of facing the camera, where the
   split-sum assumption n = v = r nearly holds;
-* ``mc noise``: the image error between two Monte Carlo runs with different seeds.
+* ``mc noise``: the image error between two Monte Carlo runs with different seeds;
+* ``gltf img``, ``gltf nv``: image and n.v >= 0.9 errors against the Monte Carlo integral of glTF's
+  literal ``fresnel_mix``, the diffuse weighted by ``1 - F(v.h)`` per sample
+  (``diffuse_weight="fresnel"``): the model difference of the energy split on top of the
+  integration error (dielectrics only; a metal has no diffuse layer, so the columns repeat).
+
+``--brightness`` prints the mean of ``shade / shade_condition`` over the sphere for white
+materials: how much the glTF BRDF changes a render against FlashTex's own (the old) shading.
 
 Then (``--timings``) the construction time of an :class:`~flashtex.envlight.EnvironmentLight`
 from a 512 x 256 map and of ``shade`` on 1M pixels, forward and forward + backward (medians).
 
     .venv/bin/python bench/bench_shading_accuracy.py [--env studio|outdoor] [--height 64]
-        [--grid 24] [--samples 4096] [--timings]
+        [--grid 24] [--samples 4096] [--timings] [--brightness]
 
 The test ``tests/flashtex/test_shading.py`` imports :func:`sphere_pixels` and
 :func:`split_sum_errors` from here.
@@ -34,7 +43,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from flashtex.environments import outdoor_environment, studio_environment  # noqa: E402
 from flashtex.envlight import EnvironmentLight  # noqa: E402
-from flashtex.shading import shade, shade_monte_carlo  # noqa: E402
+from flashtex.shading import shade, shade_condition, shade_monte_carlo  # noqa: E402
 
 ROUGHNESS = (0.1, 0.3, 0.5, 0.7, 1.0)
 METALLIC = (0.0, 1.0)
@@ -76,8 +85,12 @@ def split_sum_errors(
     samples: int = 4096,
     seed: int = 1,
     noise: bool = False,
+    diffuse_weight: str = "energy",
 ) -> dict[str, float]:
     """Errors of ``shade`` against ``shade_monte_carlo`` on the sphere of :func:`sphere_pixels`.
+
+    Args:
+        diffuse_weight: of the Monte Carlo integral (:func:`flashtex.shading.brdf_ggx`).
 
     Returns:
         ``{"image", "weighted", "normal"}`` relative L1 errors (see the module docstring), and
@@ -87,7 +100,9 @@ def split_sum_errors(
     albedo = torch.tensor(ALBEDO).expand_as(normal)
     m = torch.full_like(normal[:, :1], metallic)
     r = torch.full_like(normal[:, :1], roughness)
-    truth = shade_monte_carlo(normal, view, albedo, m, r, light, samples=samples, seed=seed)
+    truth = shade_monte_carlo(
+        normal, view, albedo, m, r, light, samples=samples, seed=seed, diffuse_weight=diffuse_weight
+    )
     split = shade(normal, view, albedo, m, r, light)
     n_dot_v = (normal * view).sum(-1)
     out = {
@@ -96,9 +111,22 @@ def split_sum_errors(
         "normal": _relative_l1(split, truth, (n_dot_v >= NEAR_NORMAL).float()),
     }
     if noise:
-        again = shade_monte_carlo(normal, view, albedo, m, r, light, samples=samples, seed=seed + 1)
+        again = shade_monte_carlo(
+            normal, view, albedo, m, r, light, samples=samples, seed=seed + 1, diffuse_weight=diffuse_weight
+        )
         out["noise"] = _relative_l1(again, truth)
     return out
+
+
+def brightness_ratio(light: EnvironmentLight, roughness: float, metallic: float, grid: int = 24) -> float:
+    """Mean over the sphere of ``shade / shade_condition`` (channel mean) for a white material."""
+    normal, view = sphere_pixels(grid)
+    white = torch.ones_like(normal)
+    m = torch.full_like(normal[:, :1], metallic)
+    r = torch.full_like(normal[:, :1], roughness)
+    new = shade(normal, view, white, m, r, light).mean(-1)
+    old = shade_condition(normal, view, white, m, r, light).mean(-1)
+    return float((new / old).mean())
 
 
 def _median_time(fn, repeats: int) -> float:
@@ -141,19 +169,35 @@ def main() -> None:
     parser.add_argument("--grid", type=int, default=24)
     parser.add_argument("--samples", type=int, default=4096)
     parser.add_argument("--timings", action="store_true")
+    parser.add_argument("--brightness", action="store_true")
     args = parser.parse_args()
 
     light = EnvironmentLight(ENVIRONMENTS[args.env](args.height))
     pixels = len(sphere_pixels(args.grid)[0])
     size = f"{2 * args.height} x {args.height}"
     print(f"{args.env} environment {size}, {pixels} sphere pixels, {args.samples} Monte Carlo samples")
-    print(f"{'roughness':>9} {'metallic':>8} {'image':>7} {'n.v-wtd':>8} {'n.v>=0.9':>8} {'mc noise':>8}")
+    if args.brightness:
+        print("shade / shade_condition, white base colour, sphere mean:")
+        for metallic in (0.0, 0.5, 1.0):
+            ratios = " ".join(
+                f"r{r:.1f} {brightness_ratio(light, r, metallic, args.grid):.3f}" for r in ROUGHNESS
+            )
+            print(f"  metallic {metallic:.1f}: {ratios}")
+    header = ("roughness", "metallic", "image", "n.v-wtd", "n.v>=0.9", "mc noise", "gltf img", "gltf nv")
+    print(" ".join(f"{h:>8}" for h in header))
     for roughness in ROUGHNESS:
         for metallic in METALLIC:
             e = split_sum_errors(light, roughness, metallic, args.grid, args.samples, noise=True)
+            g = (
+                e
+                if metallic
+                else split_sum_errors(
+                    light, roughness, metallic, args.grid, args.samples, diffuse_weight="fresnel"
+                )
+            )
             print(
-                f"{roughness:9.1f} {metallic:8.0f} {e['image']:7.1%} {e['weighted']:8.1%} "
-                f"{e['normal']:8.1%} {e['noise']:8.1%}"
+                f"{roughness:8.1f} {metallic:8.0f} {e['image']:8.1%} {e['weighted']:8.1%} "
+                f"{e['normal']:8.1%} {e['noise']:8.1%} {g['image']:8.1%} {g['normal']:8.1%}"
             )
     if args.timings:
         timings()

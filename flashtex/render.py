@@ -1,8 +1,12 @@
 """Images of a mesh: PBR renders, the light-conditioning images of FlashTex, depth and normals.
 
-Everything here composes :mod:`flashtex.raster` (visibility), :mod:`flashtex.shading` (split-sum
-PBR) and a material source. Images are ``(N, H, W, 3)`` float32, one per camera, linear, with
-a black background; the camera convention is :mod:`flashtex.cameras`'.
+Everything here composes :mod:`flashtex.raster` (visibility), :mod:`flashtex.shading` and a
+material source. A user's material is shaded with glTF's BRDF (:func:`flashtex.shading.shade`, as
+glTF viewers show it); the light-conditioning images keep FlashTex's own shading
+(:func:`flashtex.shading.shade_condition`), the one LightControlNet was trained on.
+
+Images are ``(N, H, W, 3)`` float32, one per camera, linear, with a black background; the camera
+convention is :mod:`flashtex.cameras`'.
 
 Device: everything runs where the :class:`RenderMesh` is (``RenderMesh.from_mesh(mesh, device)``
 or ``.to(device)``); cameras are moved there, and the light must be there too (``light.to``).
@@ -21,7 +25,7 @@ from .checks import check_choice, check_same_device, check_shape
 from .devices import concrete
 from .mesh import Mesh, vertex_normals
 from .raster import Visibility, check_mesh, downsample, interpolate, rasterize
-from .shading import perturb_normal, shade
+from .shading import perturb_normal, shade, shade_condition
 from .tangents import vertex_tangents
 
 # (metallic, roughness) of the three preset materials, white base colour (design.md).
@@ -208,6 +212,8 @@ def condition_image(surf: Surface, cameras: Cameras, light, mode: str = "light")
     ``surf`` (one per camera of ``cameras``): (N, H, W, 3) float32 in [0, 1]; no supersampling.
 
     The SDS loop rasterises each random view once and derives both the render and this image.
+    Mode ``"light"`` shades with :func:`flashtex.shading.shade_condition` (FlashTex's training
+    shading, not glTF's BRDF): LightControlNet expects exactly the images it was trained on.
     """
     check_choice("mode", mode, CONDITION_MODES)
     m = surf.mask[..., None].float()
@@ -217,7 +223,7 @@ def condition_image(surf: Surface, cameras: Cameras, light, mode: str = "light")
         ones = torch.ones_like(n)
         image = n.new_zeros(*surf.mask.shape, 3)
         for c, (metallic, roughness) in enumerate(CONDITION_MATERIALS):
-            rgb = shade(n, v, ones, ones[:, :1] * metallic, ones[:, :1] * roughness, light)
+            rgb = shade_condition(n, v, ones, ones[:, :1] * metallic, ones[:, :1] * roughness, light)
             image[..., c][surf.mask] = rgb[:, 0]
     elif mode == "depth":
         image = _inverse_depth(surf.vis.depth, surf.mask)[..., None].expand(-1, -1, -1, 3)

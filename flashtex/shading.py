@@ -1,18 +1,25 @@
-"""The PBR shading model: GGX specular + Lambert diffuse under an environment light (split sum).
+"""The PBR shading model: glTF 2.0's metallic-roughness BRDF under an environment light (split sum).
 
 Materials follow the metallic-roughness model of glTF:
 
 * base colour ``k_c`` (``albedo``), linear RGB in [0, 1]; metallic ``k_m`` in [0, 1];
   perceptual roughness ``k_r`` in [0, 1] with GGX ``alpha = k_r^2``, clamped to
-  :data:`flashtex.envlight.MIN_ROUGHNESS` (0.08) like the prefiltered light;
-* ``spec_col = 0.04 (1 - k_m) + k_c k_m`` (F0), ``diff_col = k_c (1 - k_m)``.
+  :data:`flashtex.envlight.MIN_ROUGHNESS` (0.08) like the prefiltered light.
 
-The BRDF (:func:`brdf_ggx`) is ``diff_col / pi + D G F / (4 n.l n.v)`` with the GGX distribution D,
-height-correlated Smith G and Schlick F of :mod:`flashtex.ggx`. :func:`shade` integrates it
-against the light with the split-sum approximation (Karis 2013, as in nvdiffrec)::
+The BRDF (:func:`brdf_ggx`) is glTF 2.0's reference BRDF (specification, appendix B) with the GGX
+distribution D, height-correlated Smith G and Schlick Fresnel of :mod:`flashtex.ggx`::
 
-    colour = diffuse(n) diff_col + specular(reflect(-v, n), k_r) (spec_col A + B),
-    (A, B) = fg_lookup(n.v, k_r)
+    specular  = D G / (4 n.l n.v)                      (no Fresnel)
+    F(f0)     = f0 + (1 - f0) (1 - v.h)^5
+    dielectric = (1 - F(0.04)) k_c / pi + F(0.04) specular     glTF fresnel_mix(ior 1.5)
+    metal      = F(k_c) specular                                glTF conductor_fresnel
+    brdf       = mix(dielectric, metal, k_m) + multiple scattering (below)
+
+:func:`shade` integrates it against the light in the manner of the Khronos glTF Sample Viewer
+(split-sum IBL, Karis 2013, with the multiple-scattering energy of Fdez-Aguera 2019); the maths is
+in its docstring. :func:`shade_condition` is FlashTex's own shading (nvdiffrec's split sum, no
+``1 - F`` split), kept unchanged for LightControlNet's conditioning images, which were rendered
+with it: it is not the user's material as a glTF viewer shows it.
 
 All directions are world space (right-handed, +Y up), unit length, and the view direction points
 from the surface towards the camera. Everything is differentiable with respect to the material
@@ -25,7 +32,7 @@ import math
 
 import torch
 
-from .checks import check_broadcast_inputs
+from .checks import check_broadcast_inputs, check_choice
 from .envlight import MIN_ROUGHNESS, EnvironmentLight
 from .ggx import (
     fg_lookup,
@@ -42,6 +49,7 @@ from .latlong import dir_to_latlong_uv, latlong_solid_angle, latlong_to_dir, lat
 
 MIN_N_DOT_V = 1e-4
 DIELECTRIC_F0 = 0.04
+DIFFUSE_WEIGHTS = ("fresnel", "energy")
 
 
 def safe_normalize(x: torch.Tensor, eps: float = 1e-20) -> torch.Tensor:
@@ -70,6 +78,34 @@ def material_colours(albedo: torch.Tensor, metallic: torch.Tensor) -> tuple[torc
     return DIELECTRIC_F0 * (1.0 - metallic) + albedo * metallic, albedo * (1.0 - metallic)
 
 
+def specular_energy(
+    f0: torch.Tensor | float, a: torch.Tensor, b: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Single- and multiple-scattering energy of the GGX lobe, ``(FssEss, FmsEms)`` (Fdez-Aguera 2019).
+
+    ``FssEss = f0 A + B`` is the directional albedo of the single-scattering lobe with Schlick
+    Fresnel (exact for the table of :func:`flashtex.ggx.fg_table`); ``Ess = A + B`` is that albedo
+    at f0 = 1, ``Ems = 1 - Ess`` the energy the single-scattering model loses between facets, and
+    ``F_avg = f0 + (1 - f0) / 21`` the cosine-weighted mean of Schlick's Fresnel::
+
+        FmsEms = Ems FssEss F_avg / (1 - F_avg Ems)
+
+    (the geometric series of further bounces). For f0 = 1, ``FssEss + FmsEms = 1``: a white metal
+    reflects all the light at any roughness.
+
+    Args:
+        f0: reflectance at normal incidence, a float or (..., C) in [0, 1].
+        a, b: (..., 1) from :func:`flashtex.ggx.fg_lookup`.
+
+    Returns:
+        ``(FssEss, FmsEms)``, each of the broadcast shape of ``f0``, ``a`` and ``b``.
+    """
+    fss_ess = f0 * a + b
+    e_ms = 1.0 - (a + b)
+    f_avg = f0 + (1.0 - f0) / 21.0
+    return fss_ess, e_ms * fss_ess * f_avg / (1.0 - f_avg * e_ms)
+
+
 def shade(
     normal: torch.Tensor,
     view_dir: torch.Tensor,
@@ -78,7 +114,30 @@ def shade(
     roughness: torch.Tensor,
     light: EnvironmentLight,
 ) -> torch.Tensor:
-    """Outgoing radiance of a PBR surface under an environment light (split-sum GGX).
+    """Outgoing radiance of a glTF metallic-roughness surface under an environment light.
+
+    glTF 2.0's reference BRDF (module docstring) integrated with split-sum image-based lighting as
+    the Khronos glTF Sample Viewer does (``getIBLRadianceGGX``, ``getIBLRadianceLambertian``), with
+    the multiple-scattering energy term of Fdez-Aguera 2019 (:func:`specular_energy`)::
+
+        (A, B) = fg_lookup(n.v, k_r),  S = light.specular(reflect(-v, n), k_r),  I = light.diffuse(n)
+        FssEss(f0), FmsEms(f0)            as in specular_energy
+        dielectric = S FssEss(0.04) + I (FmsEms(0.04) + k_c (1 - FssEss(0.04) - FmsEms(0.04)))
+        metal      = S FssEss(k_c)  + I FmsEms(k_c)
+        colour     = mix(dielectric, metal, k_m) = dielectric + k_m (metal - dielectric)
+
+    ``I = light.diffuse(n)`` is irradiance / pi (the cosine-weighted mean radiance), so a Lambert
+    surface of albedo ``k_c`` alone would be ``k_c I``. The diffuse layer of the dielectric gets
+    the energy the specular layer does not reflect, ``1 - FssEss - FmsEms`` (the Sample Viewer's
+    ``k_D``, written as Fdez-Aguera's energy balance); the multiply-scattered specular energy
+    ``FmsEms`` is lit by the irradiance (it is spread over the hemisphere), which is what restores
+    the energy rough metals lose in the single-scattering model. Fresnel inside ``FssEss`` is
+    Schlick's exactly (``f0 A + B``, as the table integrates it): the Sample Viewer's
+    roughness-dependent ``k_S = f0 + (max(1 - k_r, f0) - f0)(1 - n.v)^5`` in place of ``f0`` would
+    brighten grazing reflections above the BRDF's own integral (by 0.12 at n.v = 0.3, k_r = 0.1).
+
+    This is the shading of the user's material (renders, optimisation, previews); LightControlNet's
+    conditioning images use :func:`shade_condition`, the shading it was trained with.
 
     Args:
         normal: (..., 3) unit world shading normals.
@@ -101,7 +160,54 @@ def shade(
         >>> from flashtex.envlight import EnvironmentLight
         >>> light = EnvironmentLight(torch.ones(16, 32, 3))
         >>> n = torch.tensor([[0.0, 0.0, 1.0]])
-        >>> shade(n, n, torch.ones(1, 3), torch.zeros(1, 1), torch.ones(1, 1), light).shape
+        >>> shade(n, n, torch.ones(1, 3), torch.ones(1, 1), torch.ones(1, 1), light)  # white furnace
+        tensor([[1.0000, 1.0000, 1.0000]])
+    """
+    check_broadcast_inputs(
+        normal=(normal, 3),
+        view_dir=(view_dir, 3),
+        albedo=(albedo, 3),
+        metallic=(metallic, 1),
+        roughness=(roughness, 1),
+    )
+    n_dot_v = dot(normal, view_dir)
+    r = 2.0 * n_dot_v * normal - view_dir  # reflect(-v, n)
+    k_r = roughness.clamp(MIN_ROUGHNESS, 1.0)
+    a, b = fg_lookup(n_dot_v.clamp(min=MIN_N_DOT_V), k_r)
+    specular, irradiance = light.specular(r, k_r), light.diffuse(normal)
+    fss_d, fms_d = specular_energy(DIELECTRIC_F0, a, b)
+    fss_m, fms_m = specular_energy(albedo, a, b)
+    dielectric = specular * fss_d + irradiance * (fms_d + albedo * (1.0 - fss_d - fms_d))
+    metal = specular * fss_m + irradiance * fms_m
+    return dielectric + metallic * (metal - dielectric)
+
+
+def shade_condition(
+    normal: torch.Tensor,
+    view_dir: torch.Tensor,
+    albedo: torch.Tensor,
+    metallic: torch.Tensor,
+    roughness: torch.Tensor,
+    light: EnvironmentLight,
+) -> torch.Tensor:
+    """FlashTex's own shading, which LightControlNet's conditioning images were rendered with.
+
+    The split sum of the official FlashTex code (nvdiffrec's): Lambert diffuse plus GGX specular,
+    added with no energy split, single scattering only::
+
+        spec_col = 0.04 (1 - k_m) + k_c k_m,  diff_col = k_c (1 - k_m),  (A, B) = fg_lookup(n.v, k_r)
+        colour = light.diffuse(n) diff_col + light.specular(reflect(-v, n), k_r) (spec_col A + B)
+
+    Dielectrics come out brighter than glTF's BRDF (:func:`shade`) by the Fresnel share their
+    diffuse layer should give up (3-16% in the measurements of design.md). Only
+    :func:`flashtex.render.condition_image` uses it: LightControlNet expects exactly these images.
+    Arguments, shapes, clamps and errors as :func:`shade`.
+
+    Example:
+        >>> from flashtex.envlight import EnvironmentLight
+        >>> light = EnvironmentLight(torch.ones(16, 32, 3))
+        >>> n = torch.tensor([[0.0, 0.0, 1.0]])
+        >>> shade_condition(n, n, torch.ones(1, 3), torch.zeros(1, 1), torch.ones(1, 1), light).shape
         torch.Size([1, 3])
     """
     check_broadcast_inputs(
@@ -126,29 +232,64 @@ def brdf_ggx(
     albedo: torch.Tensor,
     metallic: torch.Tensor,
     roughness: torch.Tensor,
+    multiple_scattering: bool = True,
+    diffuse_weight: str = "fresnel",
 ) -> torch.Tensor:
-    """The exact BRDF that :func:`shade` integrates: ``diff_col / pi + D G F / (4 n.l n.v)``.
+    """The BRDF that :func:`shade` integrates: glTF 2.0's, plus the multiple-scattering lobe.
+
+    Single scattering (glTF 2.0 appendix B; ``spec = D G / (4 n.l n.v)``, ``F(f0)`` Schlick at v.h)::
+
+        f_ss = (1 - k_m) [(1 - F(0.04)) k_c / pi + F(0.04) spec] + k_m F(k_c) spec
+
+    The dielectric's diffuse is weighted by ``1 - F(v.h)`` per direction, as glTF's
+    ``fresnel_mix`` says (``diffuse_weight="fresnel"``). :func:`shade`, like the glTF Sample Viewer,
+    three.js and Cycles, gives it instead what the specular layer leaves over at v,
+    ``1 - FssEss(0.04) - FmsEms(0.04)`` (``diffuse_weight="energy"``, energy conserving); the two
+    agree near normal incidence and part at grazing angles, where ``1 - F(v.h)`` averages ~0.94
+    over the diffuse lobe but a smooth specular layer reflects up to 60%. With
+    ``multiple_scattering`` the lobe of :func:`shade` is added, with
+    ``(A, B) = fg_lookup(n.v, k_r)`` and ``FssEss``, ``FmsEms`` of :func:`specular_energy`::
+
+        f_ms = [(1 - k_m) FmsEms(0.04) (1 - k_c) + k_m FmsEms(k_c)] / pi
+
+    (Fdez-Aguera 2019: the multiply-scattered energy leaves like a Lambert lobe; for a dielectric
+    it replaces the share ``k_c FmsEms`` that the diffuse layer gives up to it). ``f_ms`` depends
+    on v, not l: the sum is not reciprocal; ``f_ss`` is.
 
     Args:
         n, v, l: (..., 3) unit world normal, view direction (towards the camera) and light
             direction (towards the light).
         albedo, metallic, roughness: as in :func:`shade` (roughness clamped to [0.08, 1]).
+        multiple_scattering: add ``f_ms``.
+        diffuse_weight: ``"fresnel"`` or ``"energy"`` (above).
 
     Returns:
         (..., 3) BRDF value in 1/sr; 0 where ``n.l <= 0`` or ``n.v <= 0``.
+
+    Raises:
+        ValueError: wrong shapes (as :func:`shade`) or an unknown ``diffuse_weight``.
     """
     check_broadcast_inputs(
         n=(n, 3), v=(v, 3), l=(l, 3), albedo=(albedo, 3), metallic=(metallic, 1), roughness=(roughness, 1)
     )
+    check_choice("diffuse_weight", diffuse_weight, DIFFUSE_WEIGHTS)
     n_dot_l, n_dot_v = dot(n, l), dot(n, v)
     h = safe_normalize(v + l)
-    alpha = ggx_alpha(roughness.clamp(MIN_ROUGHNESS, 1.0))
-    spec_col, diff_col = material_colours(albedo, metallic)
+    k_r = roughness.clamp(MIN_ROUGHNESS, 1.0)
+    alpha = ggx_alpha(k_r)
     nl, nv = n_dot_l.clamp(min=1e-8), n_dot_v.clamp(min=1e-8)
-    d = ggx_d(dot(n, h).clamp(0.0, 1.0), alpha)
-    g = smith_g(nv, nl, alpha)
-    f = fresnel_schlick(spec_col, dot(v, h).clamp(0.0, 1.0))
-    value = diff_col / math.pi + d * g * f / (4.0 * nl * nv)
+    spec = ggx_d(dot(n, h).clamp(0.0, 1.0), alpha) * smith_g(nv, nl, alpha) / (4.0 * nl * nv)
+    v_dot_h = dot(v, h).clamp(0.0, 1.0)
+    f_d = fresnel_schlick(torch.full_like(v_dot_h, DIELECTRIC_F0), v_dot_h)
+    metal = fresnel_schlick(albedo, v_dot_h) * spec
+    a, b = fg_lookup(n_dot_v.clamp(min=MIN_N_DOT_V), k_r)
+    fss_d, fms_d = specular_energy(DIELECTRIC_F0, a, b)
+    weight = 1.0 - f_d if diffuse_weight == "fresnel" else 1.0 - fss_d - fms_d
+    dielectric = weight * albedo / math.pi + f_d * spec
+    if multiple_scattering:
+        dielectric = dielectric + fms_d * (1.0 - albedo) / math.pi
+        metal = metal + specular_energy(albedo, a, b)[1] / math.pi
+    value = dielectric + metallic * (metal - dielectric)
     return torch.where((n_dot_l > 0) & (n_dot_v > 0), value, torch.zeros_like(value))
 
 
@@ -163,8 +304,11 @@ def shade_monte_carlo(
     seed: int = 0,
     chunk: int = 64,
     env_height: int = 128,
+    diffuse_weight: str = "fresnel",
 ) -> torch.Tensor:
-    """Ground truth for :func:`shade`: a Monte Carlo integral of ``brdf_ggx * light.radiance * n.l``.
+    """Ground truth for :func:`shade`: a Monte Carlo integral of ``brdf_ggx * light.radiance * n.l``
+    (glTF's BRDF with the diffuse weighted by ``1 - F(v.h)`` per sample, plus the multiple-scattering
+    lobe of :func:`brdf_ggx`).
 
     Three sampling strategies, combined with the balance heuristic (Veach 1995),
     ``sum_i f(l_i) L(l_i) n.l_i / sum_k S_k p_k(l_i)``: a quarter of the S samples follow the cosine
@@ -181,6 +325,8 @@ def shade_monte_carlo(
         seed: seeds the shifts and the light samples (own generator; the global RNG is untouched).
         chunk: points integrated at once (memory ~ chunk * S * 150 bytes).
         env_height: rows of the grid the light samples are drawn from.
+        diffuse_weight: the dielectric's diffuse weighting of :func:`brdf_ggx`: ``"fresnel"``
+            (glTF's ``1 - F(v.h)`` per sample) or ``"energy"`` (what :func:`shade` uses).
 
     Returns:
         (..., 3) linear radiance (the broadcast shape), without gradients.
@@ -194,6 +340,7 @@ def shade_monte_carlo(
     )
     if samples < 4:
         raise ValueError(f"samples must be >= 4. Got {samples}")
+    check_choice("diffuse_weight", diffuse_weight, DIFFUSE_WEIGHTS)
     inputs = (normal, view_dir, albedo, metallic, roughness)
     lead = torch.broadcast_shapes(*(x.shape[:-1] for x in inputs))
     flat = [x.expand(*lead, x.shape[-1]).reshape(-1, x.shape[-1]) for x in inputs]
@@ -232,7 +379,7 @@ def shade_monte_carlo(
             g1_v = 1.0 / (1.0 + smith_lambda(n_dot_v, alpha[..., None]))
             p_ggx = g1_v * ggx_d(dot(n, h).clamp(0.0, 1.0), alpha[..., None]) / (4.0 * n_dot_v)
             p_all = n_brdf * (p_cos + p_ggx) + n_env * env.pdf(lights)
-            f = brdf_ggx(n, v, lights, alb, met, rough)
+            f = brdf_ggx(n, v, lights, alb, met, rough, diffuse_weight=diffuse_weight)
             weight = n_dot_l.clamp(min=0.0) / p_all.clamp(min=1e-30)
             out.append((f * light.radiance(lights) * weight).sum(dim=1))
     return torch.cat(out).reshape(*lead, 3)
