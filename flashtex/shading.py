@@ -160,8 +160,9 @@ def shade(
         >>> from flashtex.envlight import EnvironmentLight
         >>> light = EnvironmentLight(torch.ones(16, 32, 3))
         >>> n = torch.tensor([[0.0, 0.0, 1.0]])
-        >>> shade(n, n, torch.ones(1, 3), torch.ones(1, 1), torch.ones(1, 1), light)  # white furnace
-        tensor([[1.0000, 1.0000, 1.0000]])
+        >>> white_metal = shade(n, n, torch.ones(1, 3), torch.ones(1, 1), torch.ones(1, 1), light)
+        >>> white_metal.round(decimals=3)  # a white furnace: all the light comes back
+        tensor([[1., 1., 1.]])
     """
     check_broadcast_inputs(
         normal=(normal, 3),

@@ -9,7 +9,7 @@ from flashtex.environments import load_environment, outdoor_environment, studio_
 from flashtex.envlight import SPECULAR_ROUGHNESS, EnvironmentLight
 from flashtex.ggx import fg_lookup, fg_table, ggx_d
 from flashtex.latlong import dir_to_latlong_uv, latlong_solid_angle, latlong_to_dir, latlong_uv_to_dir
-from flashtex.shading import brdf_ggx, shade
+from flashtex.shading import brdf_ggx, shade, shade_condition
 
 
 def unit(*rows) -> torch.Tensor:
@@ -254,19 +254,25 @@ def directional_albedo_mc(n_dot_v: float, roughness: float, count: int = 400_000
     n = torch.tensor([[0.0, 0.0, 1.0]], dtype=torch.float64)
     v = torch.tensor([[math.sqrt(1 - n_dot_v**2), 0.0, n_dot_v]], dtype=torch.float64)
     one = torch.ones(1, 1, dtype=torch.float64)
-    f = brdf_ggx(n, v, l_dir, torch.ones(1, 3, dtype=torch.float64), one, one * roughness)
+    f = brdf_ggx(
+        n, v, l_dir, torch.ones(1, 3, dtype=torch.float64), one, one * roughness, multiple_scattering=False
+    )
     return float((f[:, 0] * z).mean() * 2 * math.pi)
 
 
 @pytest.mark.parametrize("n_dot_v, roughness", [(1.0, 0.5), (0.5, 0.7), (0.2, 1.0), (0.8, 0.3)])
 def test_white_furnace_split_sum_equals_the_directional_albedo(n_dot_v, roughness):
+    # FlashTex's single-scattering shading of a white metal in a white furnace is the directional
+    # albedo A + B; glTF's shade adds the multiply-scattered rest, 1 - (A + B), and reflects all.
     light = EnvironmentLight(torch.ones(16, 32, 3))
     n = torch.tensor([[0.0, 0.0, 1.0]])
     v = torch.tensor([[math.sqrt(1 - n_dot_v**2), 0.0, n_dot_v]])
-    split = shade(n, v, torch.ones(1, 3), torch.ones(1, 1), torch.full((1, 1), roughness), light)
+    single = shade_condition(n, v, torch.ones(1, 3), torch.ones(1, 1), torch.full((1, 1), roughness), light)
     a, b = fg_lookup(torch.tensor([[n_dot_v]]), torch.tensor([[roughness]]))
-    torch.testing.assert_close(split, (a + b).expand(1, 3), rtol=0.01, atol=0)
-    assert float(split[0, 0]) == pytest.approx(directional_albedo_mc(n_dot_v, roughness), rel=0.01)
+    torch.testing.assert_close(single, (a + b).expand(1, 3), rtol=0.01, atol=0)
+    assert float(single[0, 0]) == pytest.approx(directional_albedo_mc(n_dot_v, roughness), rel=0.01)
+    split = shade(n, v, torch.ones(1, 3), torch.ones(1, 1), torch.full((1, 1), roughness), light)
+    torch.testing.assert_close(split, torch.ones(1, 3), rtol=0.01, atol=0)
 
 
 # ----------------------------------------------------------------------------- procedural maps

@@ -10,13 +10,16 @@ from flashtex.envlight import EnvironmentLight
 from flashtex.mesh import Mesh, normalize_mesh
 from flashtex.procedural import ProceduralField
 from flashtex.render import (
+    CONDITION_MATERIALS,
     RenderMesh,
+    condition_image,
     material_from_field,
     material_from_maps,
     render_light_condition,
     shade_surface,
     surface,
 )
+from flashtex.shading import shade, shade_condition
 
 
 @pytest.fixture(scope="module")
@@ -52,6 +55,50 @@ def test_light_condition_channels(sphere, light, device):
     assert (img[0][~mask] == 0).all()
     r, g, b = (gradient_p99(img[0, ..., c], mask) for c in range(3))
     assert b > g > r
+
+
+def test_light_condition_keeps_flashtex_shading_known_values():
+    # LightControlNet was trained on FlashTex's own shading: the conditioning images must not move
+    # when the user's shading (glTF's BRDF) changes. Values recorded at commit 18df631, before
+    # shade followed glTF (torch rasteriser, 16 x 16, icosphere(3), studio map of 32 rows).
+    tm = trimesh.creation.icosphere(subdivisions=3)
+    v, to_world = normalize_mesh(np.asarray(tm.vertices))
+    mesh = RenderMesh.from_mesh(Mesh(v, np.asarray(tm.faces, dtype=np.int64), None, to_world, "sphere"))
+    light = EnvironmentLight(studio_environment(32))
+    img = render_light_condition(mesh, orbit_cameras([30.0], [10.0]), light, 16, 16, backend="torch")[0]
+    known = {
+        (8, 8): [0.830306887626648, 0.896856427192688, 0.17682114243507385],
+        (4, 8): [0.9204947352409363, 0.7126497030258179, 0.15794900059700012],
+        (8, 3): [0.7366788983345032, 0.6438153982162476, 1.0],
+        (12, 11): [0.27872878313064575, 0.17002640664577484, 0.05742035433650017],
+        (5, 5): [0.9180310964584351, 0.6541531085968018, 0.18681150674819946],
+        (10, 13): [0.25484582781791687, 0.21686120331287384, 0.0805550366640091],
+    }
+    for (i, j), rgb in known.items():
+        torch.testing.assert_close(img[i, j], torch.tensor(rgb), rtol=1e-5, atol=1e-6)
+    assert float(img.sum()) == pytest.approx(176.82611083984375, rel=1e-5)
+
+
+def test_condition_image_uses_shade_condition_and_renders_use_shade(sphere, light):
+    cams = orbit_cameras([20.0], [5.0])
+    surf = surface(RenderMesh.from_mesh(sphere), cams, 32, 32, backend="torch")
+    n, v = surf.normals[surf.mask], surf.view_dirs[surf.mask]
+    ones = torch.ones_like(n)
+    image = condition_image(surf, cams, light)
+    for c, (metallic, roughness) in enumerate(CONDITION_MATERIALS):
+        rgb = shade_condition(n, v, ones, ones[:, :1] * metallic, ones[:, :1] * roughness, light)
+        assert torch.equal(image[..., c][surf.mask], rgb[:, 0].clamp(0.0, 1.0))
+    mat = {"albedo": torch.full((*surf.mask.shape, 3), 0.5)}
+    mat["metallic"], mat["roughness"] = mat["albedo"][..., :1] * 0.4, mat["albedo"][..., :1]
+    rgb = shade_surface(surf, mat, light)[surf.mask]
+    want = shade(
+        n, v, mat["albedo"][surf.mask], mat["metallic"][surf.mask], mat["roughness"][surf.mask], light
+    )
+    torch.testing.assert_close(rgb, want, rtol=1e-6, atol=1e-7)  # image vs flat batch: round-off only
+    old = shade_condition(
+        n, v, mat["albedo"][surf.mask], mat["metallic"][surf.mask], mat["roughness"][surf.mask], light
+    )
+    assert float((rgb - old).abs().max()) > 0.01
 
 
 def test_depth_mode_is_near_bright_and_normal_mode_faces_camera(sphere, light, device):
