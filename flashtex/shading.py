@@ -164,18 +164,7 @@ def shade(
         >>> white_metal.round(decimals=3)  # a white furnace: all the light comes back
         tensor([[1., 1., 1.]])
     """
-    check_broadcast_inputs(
-        normal=(normal, 3),
-        view_dir=(view_dir, 3),
-        albedo=(albedo, 3),
-        metallic=(metallic, 1),
-        roughness=(roughness, 1),
-    )
-    n_dot_v = dot(normal, view_dir)
-    r = 2.0 * n_dot_v * normal - view_dir  # reflect(-v, n)
-    k_r = roughness.clamp(MIN_ROUGHNESS, 1.0)
-    a, b = fg_lookup(n_dot_v.clamp(min=MIN_N_DOT_V), k_r)
-    specular, irradiance = light.specular(r, k_r), light.diffuse(normal)
+    a, b, specular, irradiance = _split_sum_terms(normal, view_dir, albedo, metallic, roughness, light)
     fss_d, fms_d = specular_energy(DIELECTRIC_F0, a, b)
     fss_m, fms_m = specular_energy(albedo, a, b)
     dielectric = specular * fss_d + irradiance * (fms_d + albedo * (1.0 - fss_d - fms_d))
@@ -211,6 +200,14 @@ def shade_condition(
         >>> shade_condition(n, n, torch.ones(1, 3), torch.zeros(1, 1), torch.ones(1, 1), light).shape
         torch.Size([1, 3])
     """
+    a, b, specular, irradiance = _split_sum_terms(normal, view_dir, albedo, metallic, roughness, light)
+    spec_col, diff_col = material_colours(albedo, metallic)
+    return irradiance * diff_col + specular * (spec_col * a + b)
+
+
+def _split_sum_terms(normal, view_dir, albedo, metallic, roughness, light) -> tuple[torch.Tensor, ...]:
+    """Checked inputs -> ``(A, B)`` of the FG table at (n.v, roughness), the prefiltered specular
+    along ``reflect(-v, n)`` and the diffuse irradiance term ``light.diffuse(n)``."""
     check_broadcast_inputs(
         normal=(normal, 3),
         view_dir=(view_dir, 3),
@@ -222,8 +219,7 @@ def shade_condition(
     r = 2.0 * n_dot_v * normal - view_dir  # reflect(-v, n)
     k_r = roughness.clamp(MIN_ROUGHNESS, 1.0)
     a, b = fg_lookup(n_dot_v.clamp(min=MIN_N_DOT_V), k_r)
-    spec_col, diff_col = material_colours(albedo, metallic)
-    return light.diffuse(normal) * diff_col + light.specular(r, k_r) * (spec_col * a + b)
+    return a, b, light.specular(r, k_r), light.diffuse(normal)
 
 
 def brdf_ggx(

@@ -12,7 +12,7 @@ from ..flashtex.mesh import MESH_EXTENSIONS, UP_AXES, load_mesh
 from ..flashtex.mesh_header import count_faces
 from ..flashtex.paths import list_files, resolve_inside
 from ._common import CATEGORY, MESH, input_file_digest, node_errors
-from ._inputs import check_memory
+from ._inputs import check_memory, finite_numbers
 
 NAME = "FlashTex LoadMesh"
 LOWER = "the mesh's triangle count (decimate it) or free memory"
@@ -83,6 +83,7 @@ class LoadMesh(io.ComfyNode):
         return input_file_digest(mesh_file)
 
     @classmethod
+    @finite_numbers
     def execute(
         cls, mesh_file: str, up_axis: str, max_faces: int, crease_angle_deg: float = 30.0
     ) -> io.NodeOutput:

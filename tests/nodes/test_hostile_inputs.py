@@ -72,6 +72,18 @@ def base_graph(mesh_file: str) -> dict:
     }
 
 
+def export_graph(loader: dict, prefix: str) -> dict:
+    """``loader`` -> a procedural texture baked and exported: the smallest graph with an output."""
+    texture = {"pattern": "position", "frequency": 4.0, "roughness": 0.5, "metallic": 0.0, "bump": 0.0}
+    bake = {"resolution": 512, "unwrap": "auto", "unwrap_part_faces": 8000}
+    return {
+        "1": loader,
+        "2": node("FlashTexProceduralTexture", **texture),
+        "3": node("FlashTexBakeUV", mesh=["1", 0], texture=["2", 0], **bake),
+        "4": node("FlashTexExportGLB", baked=["3", 0], filename_prefix=prefix),
+    }
+
+
 def float_inputs(info: dict) -> list[tuple[str, str]]:
     pairs = []
     for class_type, spec in sorted(info.items()):
@@ -192,26 +204,7 @@ def test_a_large_mesh_under_a_50_million_face_limit_is_refused_by_the_budget(com
     with open(path, "wb") as f:
         f.write(b"\0" * 80 + faces.to_bytes(4, "little"))
         f.truncate(84 + 50 * faces)
-    graph = {
-        "1": load_mesh(path.name, max_faces=50_000_000),
-        "2": node(
-            "FlashTexProceduralTexture",
-            pattern="position",
-            frequency=4.0,
-            roughness=0.5,
-            metallic=0.0,
-            bump=0.0,
-        ),
-        "3": node(
-            "FlashTexBakeUV",
-            mesh=["1", 0],
-            texture=["2", 0],
-            resolution=512,
-            unwrap="auto",
-            unwrap_part_faces=8000,
-        ),
-        "4": node("FlashTexExportGLB", baked=["3", 0], filename_prefix="flashtex/huge"),
-    }
+    graph = export_graph(load_mesh(path.name, max_faces=50_000_000), "flashtex/huge")
     try:
         result, seconds = timed(comfy, graph)
         message = result.error["exception_message"]
@@ -227,28 +220,7 @@ def test_a_large_mesh_under_a_50_million_face_limit_is_refused_by_the_budget(com
 
 
 def test_a_path_outside_input_is_one_error_on_mesh_file(comfy):
-    result = comfy.run(
-        {
-            "1": load_mesh("../../etc/passwd"),
-            "2": node(
-                "FlashTexProceduralTexture",
-                pattern="position",
-                frequency=4.0,
-                roughness=0.5,
-                metallic=0.0,
-                bump=0.0,
-            ),
-            "3": node(
-                "FlashTexBakeUV",
-                mesh=["1", 0],
-                texture=["2", 0],
-                resolution=512,
-                unwrap="auto",
-                unwrap_part_faces=8000,
-            ),
-            "4": node("FlashTexExportGLB", baked=["3", 0], filename_prefix="flashtex/outside"),
-        }
-    )
+    result = comfy.run(export_graph(load_mesh("../../etc/passwd"), "flashtex/outside"))
     assert result.status_code == 400
     errors = result.error["node_errors"]["1"]["errors"]
     assert [e["extra_info"]["input_name"] for e in errors] == ["mesh_file"], errors
