@@ -217,7 +217,6 @@ WORKFLOWS = {
                     "reference_views": ["3", 0],
                     "views": ["4", 0],
                     "light": ["5", 0],
-                    "iterations": 300,
                 },
                 None,
             ),
