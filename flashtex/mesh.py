@@ -27,9 +27,8 @@ import numpy as np
 
 from .checks import check_choice, check_range, check_shape
 from .color import srgb_to_linear
-from .mesh_header import count_faces
+from .mesh_header import MESH_EXTENSIONS, count_faces
 
-MESH_EXTENSIONS = (".glb", ".gltf", ".obj", ".ply", ".stl")
 UP_AXES = ("+Y", "+Z", "-Y", "-Z", "+X", "-X")
 
 

@@ -13,6 +13,8 @@ import os
 import re
 import struct
 
+# The mesh files the pack loads (here, so the torch-free client can name them too).
+MESH_EXTENSIONS = (".glb", ".gltf", ".obj", ".ply", ".stl")
 _CHUNK = 1 << 24
 _PLY_FACES = re.compile(rb"^element\s+face\s+(\d+)\s*$", re.MULTILINE)
 

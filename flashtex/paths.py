@@ -43,17 +43,18 @@ def list_files(root: str | os.PathLike, extensions: tuple[str, ...]) -> list[str
 FULL_DIGEST_BYTES = 64 << 20
 
 
-def file_digest(path: str | os.PathLike, chunk: int = 1 << 20) -> str:
+def file_digest(path: str | os.PathLike, chunk: int = 1 << 20, whole: bool = False) -> str:
     """A cache key that changes when the file is edited: SHA-256 of its content.
 
     Files over :data:`FULL_DIGEST_BYTES` hash their size, modification time and first and last
     ``FULL_DIGEST_BYTES / 2`` instead: hashing all of a multi-GiB scan would take seconds on
-    every queued prompt, and an edit changes the modification time anyway.
+    every queued prompt, and an edit changes the modification time anyway. ``whole`` hashes
+    all of every file: a digest that names the content wherever the file is copied (job ids).
     """
     h = hashlib.sha256()
     size = os.path.getsize(path)
     with open(path, "rb") as f:
-        if size > FULL_DIGEST_BYTES:
+        if size > FULL_DIGEST_BYTES and not whole:
             h.update(f"{size}:{os.stat(path).st_mtime_ns}".encode())
             half = FULL_DIGEST_BYTES // 2
             for offset in (0, size - half):

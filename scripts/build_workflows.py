@@ -7,7 +7,7 @@ code. Inputs a graph does not set get the node's default.
 
     .venv/bin/python scripts/build_workflows.py [--server http://127.0.0.1:8188]
 
-Without ``--server`` it starts a private ComfyUI from .venv (tests/comfy_server.py) and stops it.
+Without ``--server`` it starts a private ComfyUI from .venv (flashtex/client/server.py) and stops it.
 tests/test_workflows.py and tests/test_frontend.py check the files this writes.
 """
 
@@ -20,14 +20,14 @@ from collections import defaultdict
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path[:0] = [str(REPO / "tests")]
+sys.path[:0] = [str(REPO / "tests")]  # workflow_check: the frontend's reading of /object_info
 
 sys.path.insert(0, str(REPO))
 
-from comfy_server import object_info_of  # noqa: E402
 from workflow_check import extra_sockets, node_inputs, output_types, widget_slots  # noqa: E402
 
-from flashtex.model_files import MODEL_FILES  # noqa: E402
+from flashtex.client.model_files import MODEL_FILES  # noqa: E402
+from flashtex.client.server import object_info_of  # noqa: E402
 
 POSITIVE = "a hand-painted wooden treasure chest with iron fittings, highly detailed"
 NEGATIVE = "blurry, low quality, shadows, highlights, reflections, text, watermark"
@@ -42,7 +42,7 @@ MODELS_NOTE = """
 
 `python -m flashtex texture MESH "PROMPT"` checks these on the server and lists what is missing.
 """
-# Keys of flashtex.model_files.MODEL_FILES, the one publication table.
+# Keys of flashtex.client.model_files.MODEL_FILES, the one publication table.
 FILES = {
     "sd15": "v1-5-pruned-emaonly.safetensors",
     "dreamshaper": "dreamshaper_8_pruned.safetensors",

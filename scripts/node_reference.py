@@ -4,7 +4,7 @@ outputs with type. tests/test_readme.py checks the README holds exactly this tex
 
     .venv/bin/python scripts/node_reference.py [--server URL]   # rewrite the README section
 
-Without ``--server`` it starts a private ComfyUI from .venv (tests/comfy_server.py).
+Without ``--server`` it starts a private ComfyUI from .venv (flashtex/client/server.py).
 """
 
 from __future__ import annotations
@@ -101,8 +101,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--server", help="a running ComfyUI with this pack (default: start one)")
     args = ap.parse_args()
-    sys.path.insert(0, str(REPO / "tests"))
-    from comfy_server import object_info_of
+    sys.path.insert(0, str(REPO))
+    from flashtex.client.server import object_info_of
 
     text = render(object_info_of(args.server))
     readme = README.read_text()

@@ -11,11 +11,6 @@ server instead of sleeping and hoping it got there.
 from __future__ import annotations
 
 import json
-import os
-import signal
-import socket
-import subprocess
-import sys
 import threading
 import time
 import uuid
@@ -26,9 +21,16 @@ from pathlib import Path
 import requests
 import websocket
 
+from flashtex.client.server import (  # noqa: F401 - free_port, object_info_of: the tests' names
+    PACK_LINK_NAME,
+    PRIVATE_ARGS,
+    ComfyProcess,
+    free_port,
+    object_info_of,
+)
+
 REPO = Path(__file__).resolve().parents[1]
 COMFY_DIR = REPO / ".venv" / "comfyui"
-PACK_LINK_NAME = "comfyui-flashtex"
 
 
 @dataclass
@@ -139,22 +141,14 @@ class Events:
         self.close()
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-class ComfyServer:
-    """Start, query and stop one ComfyUI process."""
+class ComfyServer(ComfyProcess):
+    """One ComfyUI process with a private home in ``base_dir`` and this pack linked in; the
+    helpers below drive it as the frontend does."""
 
     def __init__(self, base_dir: Path, port: int | None = None, env: dict[str, str] | None = None) -> None:
-        self.base = Path(base_dir)
-        self.env = {**os.environ, **(env or {})}
-        self.port = port or free_port()
-        self.url = f"http://127.0.0.1:{self.port}"
-        self.proc: subprocess.Popen | None = None
-        self.log_path = self.base / "server.log"
+        if not (COMFY_DIR / "main.py").is_file():
+            raise RuntimeError(f"no ComfyUI at {COMFY_DIR}; run scripts/setup.sh first")
+        super().__init__(COMFY_DIR, port, base_dir, args=PRIVATE_ARGS, env=env)
 
     @property
     def input_dir(self) -> Path:
@@ -163,69 +157,6 @@ class ComfyServer:
     @property
     def output_dir(self) -> Path:
         return self.base / "output"
-
-    def start(self, timeout_s: float = 180.0) -> None:
-        if not (COMFY_DIR / "main.py").is_file():
-            raise RuntimeError(f"no ComfyUI at {COMFY_DIR}; run scripts/setup.sh first")
-        for sub in ("custom_nodes", "input", "output", "models"):
-            (self.base / sub).mkdir(parents=True, exist_ok=True)
-        link = self.base / "custom_nodes" / PACK_LINK_NAME
-        if not link.exists():
-            link.symlink_to(REPO, target_is_directory=True)
-        log = open(self.log_path, "wb")
-        self.proc = subprocess.Popen(
-            [
-                sys.executable,
-                "main.py",
-                "--cpu",
-                "--listen",
-                "127.0.0.1",
-                "--port",
-                str(self.port),
-                "--base-directory",
-                str(self.base),
-                "--disable-api-nodes",
-                "--disable-auto-launch",
-                "--database-url",
-                "sqlite:///:memory:",
-            ],
-            cwd=COMFY_DIR,
-            env=self.env,
-            stdout=log,
-            stderr=subprocess.STDOUT,
-            start_new_session=True,
-        )
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if self.proc.poll() is not None:
-                raise RuntimeError(f"ComfyUI exited with {self.proc.returncode}:\n{self.log_tail()}")
-            try:
-                if requests.get(self.url + "/object_info", timeout=5).ok:
-                    return
-            except requests.RequestException:
-                pass
-            time.sleep(0.5)
-        self.stop()
-        raise RuntimeError(f"ComfyUI did not answer /object_info in {timeout_s:.0f} s:\n{self.log_tail()}")
-
-    def alive(self) -> bool:
-        return self.proc is not None and self.proc.poll() is None
-
-    def stop(self) -> None:
-        if self.proc is None or self.proc.poll() is not None:
-            return
-        os.killpg(self.proc.pid, signal.SIGTERM)
-        try:
-            self.proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(self.proc.pid, signal.SIGKILL)
-            self.proc.wait(timeout=20)
-
-    def log_tail(self, lines: int = 60) -> str:
-        try:
-            return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-lines:])
-        except OSError:
-            return ""
 
     def object_info(self) -> dict:
         return requests.get(self.url + "/object_info", timeout=30).json()
@@ -350,20 +281,3 @@ class ComfyServer:
                 return PromptResult(prompt_id, entry.get("outputs", {}), errors[-1] if errors else status)
             time.sleep(0.2)
         raise TimeoutError(f"prompt {prompt_id} did not finish in {timeout_s:.0f} s")
-
-
-def object_info_of(url: str | None = None) -> dict:
-    """``GET /object_info`` of the server at ``url``, or of a private one started from .venv for
-    the call (what the generator scripts use when no server is given)."""
-    import tempfile
-
-    server = None
-    if url is None:
-        server = ComfyServer(Path(tempfile.mkdtemp(prefix="flashtex-object-info-")))
-        server.start()
-        url = server.url
-    try:
-        return requests.get(f"{url}/object_info", timeout=60).json()
-    finally:
-        if server is not None:
-            server.stop()

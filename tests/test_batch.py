@@ -9,6 +9,7 @@ SDSOptimize is tested in tests/nodes; the patching of its inputs in tests/flasht
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import threading
@@ -22,8 +23,8 @@ from comfy_server import REPO, ComfyServer, free_port
 from gltf_check import validate
 from graphs import bake_uv, export_glb, hash_grid, load_mesh, node
 
-from flashtex import batch
 from flashtex.cli import main
+from flashtex.client import batch, texture
 
 PROMPTS = ("a wooden chair", "rusty metal")
 
@@ -116,16 +117,19 @@ def test_queue_spreads_jobs_over_two_servers_retries_failures_and_resumes(server
     run = queue_cli(files, out, a, b)
     assert run.returncode == 1, run.stderr
     log = run.stderr
-    assert "[5/5]" in log and log.count("] done ") == 4 and log.count("retry ") == 1
-    assert "retry junk.obj" in log and "has no triangle faces" in log
+    assert "[5/5]" in log and log.count("] done ") == 4 and log.count("retry ") == 0
+    # The junk mesh fails in LoadMesh: the same input fails the same way, so it is not retried.
+    assert "FAILED junk.obj" in log and "has no triangle faces" in log and "not retried" in log
     assert "4/5 done (0 skipped as done before), 1 failed" in log
+    # Progress lines name the running node and its step (ComfyUI's websocket messages).
+    assert re.search(r'box.glb "rusty metal": node 6 FlashTexBakeUV: step (\d+)/\1\n', log), log
 
     manifest = json.loads((out / "manifest.json").read_text())
     records = manifest["jobs"]
     assert len(records) == 5
     done = {jid: r for jid, r in records.items() if r["status"] == "done"}
     (failed,) = [r for r in records.values() if r["status"] == "failed"]
-    assert failed["mesh"] == "meshes/junk.obj" and failed["attempts"] == 2
+    assert failed["mesh"] == "meshes/junk.obj" and failed["attempts"] == 1
     assert "node 1 (FlashTexLoadMesh)" in failed["error"] and "has no triangle faces" in failed["error"]
     assert all(r["attempts"] == 1 and r["error"] is None and r["seconds"] > 0 for r in done.values())
     assert sorted((r["mesh"], r["prompt"], r["seed"]) for r in done.values()) == [
@@ -144,7 +148,7 @@ def test_queue_spreads_jobs_over_two_servers_retries_failures_and_resumes(server
     # Each done job ran on the server the manifest names, with the job's values patched in.
     new = {s.url: {k: v for k, v in history(s).items() if k not in before[s.url]} for s in servers}
     assert all(new[s.url] for s in servers), "both servers get work"
-    assert sum(len(v) for v in new.values()) == 6  # 4 jobs + the broken one twice
+    assert sum(len(v) for v in new.values()) == 5  # 4 jobs + the broken one once
     for jid, record in done.items():
         entry = new[record["server"]][record["prompt_id"]]
         graph = entry["prompt"][2]
@@ -175,6 +179,35 @@ def test_queue_spreads_jobs_over_two_servers_retries_failures_and_resumes(server
     ]
     assert len(rerun) == 1 and "junk" in rerun[0]["prompt"][2]["1"]["inputs"]["mesh_file"]
     assert json.loads((out / "manifest.json").read_text())["jobs"][next(iter(done))]["status"] == "done"
+
+
+def test_queue_goes_on_past_bad_rows_and_reports_them(servers, files, tmp_path):
+    a, _ = servers
+    (files / "bad.csv").write_text(
+        "mesh,prompt,seed\n"
+        "meshes/ball.obj,the good row,\n"
+        "meshes/missing.obj,no such mesh,\n"
+        "meshes/box.glb,a bad seed,abc\n"
+        "meshes/junk.obj,a junk file,\n"
+        ",no mesh at all,\n"
+    )
+    out = tmp_path / "out"
+    run = queue_cli(files, out, a, jobs="bad.csv")
+    assert run.returncode == 1, run.stderr
+    log = run.stderr
+    assert "1/5 done (0 skipped as done before), 1 failed, 3 bad row(s)" in log, log
+    assert "BAD ROW line 3" in log and "missing.obj' not found" in log
+    assert "BAD ROW line 4" in log and "seed 'abc' is not a whole number" in log
+    manifest = json.loads((out / "manifest.json").read_text())
+    bad = {r["line"]: r for r in manifest["bad_rows"]}
+    assert sorted(bad) == [3, 4, 6]
+    assert bad[3]["mesh"] == "meshes/missing.obj" and "not found" in bad[3]["error"]
+    assert bad[6]["prompt"] == "no mesh at all" and bad[6]["error"] == "no mesh"
+    statuses = sorted((r["prompt"], r["status"]) for r in manifest["jobs"].values())
+    assert statuses == [("a junk file", "failed"), ("the good row", "done")]
+    done = next(r for r in manifest["jobs"].values() if r["status"] == "done")
+    assert validate(out / done["output"])[0]["numErrors"] == 0
+    assert "running" not in {r["status"] for r in manifest["jobs"].values()}
 
 
 def missing_model_workflow() -> dict:
@@ -239,6 +272,7 @@ def test_texture_writes_one_glb_through_the_server(servers, files, tmp_path, cap
     assert validate(out)[0]["numErrors"] == 0
     entry = next(e for e in history(b).values() if e["outputs"].get("9", {}).get("text") == ["mossy stone"])
     assert entry["prompt"][2]["4"]["inputs"]["seed"] == 9 and "done ->" in err
+    assert re.search(r"  node 6 FlashTexBakeUV: step (\d+)/\1\n", err), err  # the running node and step
 
 
 def test_texture_explains_a_missing_server_workflow_or_prompt_target(files, tmp_path, capsys, monkeypatch):
@@ -259,7 +293,7 @@ def test_texture_explains_a_missing_server_workflow_or_prompt_target(files, tmp_
     err = capsys.readouterr().err
     assert rc == 2 and "python main.py --listen 127.0.0.1" in err and "--server" in err, err
 
-    monkeypatch.setattr(batch, "DEFAULT_WORKFLOW", tmp_path / "missing_api.json")
+    monkeypatch.setattr(texture, "DEFAULT_WORKFLOW", tmp_path / "missing_api.json")
     assert main(["texture", mesh, "a chair", "-o", out]) == 2
     assert "missing_api.json is missing; pass --workflow" in capsys.readouterr().err
 
@@ -270,25 +304,15 @@ def test_texture_explains_a_missing_server_workflow_or_prompt_target(files, tmp_
     assert 'title "Positive prompt"' in capsys.readouterr().err
 
 
-def test_timeout_counts_from_when_the_prompt_runs(comfy, tmp_path):
-    """A prompt waiting behind a long one is not timed out for the wait, and the wait reports where
-    the prompt is (ComfyClient.wait).
-
-    Driven by the server's own signals, not by sleeps: the quick prompt is queued behind a long
-    SDSOptimize, the wait starts once the long one reports progress (so it holds the queue), and
-    the long one is interrupted only after the wait has reported the quick prompt still queued for
-    longer than its timeout. The quick prompt's input is unique, so no cached result can change
-    the path it takes.
-    """
-    from flashtex.comfy_client import ComfyClient
-
+def long_graph(server: ComfyServer, tmp_path) -> dict:
+    """A prompt that holds a server's queue until interrupted (5000 SDSOptimize iterations)."""
     tag = uuid.uuid4().hex
     trimesh.creation.icosphere(subdivisions=2).export(tmp_path / f"ball_{tag}.obj")
-    name = comfy.upload(tmp_path / f"ball_{tag}.obj")
+    name = server.upload(tmp_path / f"ball_{tag}.obj")
     views = node(
         "FlashTexRenderLightCondition", mesh=["1", 0], mode="light", tile_size=64, grid_rows=2, supersample=1
     )
-    long = {
+    return {
         "1": load_mesh(name),
         "2": views,
         "3": node("FlashTexGridSplit", image=["2", 0], rows=2, cols=2),
@@ -308,6 +332,67 @@ def test_timeout_counts_from_when_the_prompt_runs(comfy, tmp_path):
         ),
         "6": node("PreviewAny", source=["5", 0]),
     }
+
+
+def test_a_rerun_picks_up_the_prompt_a_killed_run_left_on_the_server(servers, files, tmp_path):
+    """The driver is killed (SIGKILL: no chance to tidy up) while its job waits in the server's
+    queue behind a long prompt; the same command again follows that prompt instead of queueing
+    the job a second time."""
+    from flashtex.client.http import ComfyClient
+
+    a, _ = servers
+    (files / "one.csv").write_text("mesh,prompt\nmeshes/box.glb,picked up later\n")
+    out = tmp_path / "out"
+    client = ComfyClient(a.url)
+    with a.events() as events:
+        first = client.queue(long_graph(a, tmp_path), events.client_id)
+        try:
+            events.wait_progress(first, "5", 1, timeout_s=300)  # it holds the queue
+            cmd = [sys.executable, "-m", "flashtex", "queue", str(files / "one.csv")]
+            cmd += ["--workflow", str(files / "workflow.json"), "--server", a.url, "--out", str(out)]
+            driver = subprocess.Popen(cmd, cwd=REPO, stderr=subprocess.DEVNULL)
+            deadline = time.monotonic() + 120
+            record = {}
+            while time.monotonic() < deadline and not record.get("prompt_id"):
+                time.sleep(0.2)
+                try:
+                    record = next(iter(json.loads((out / "manifest.json").read_text())["jobs"].values()))
+                except (OSError, ValueError, StopIteration):
+                    record = {}
+            driver.kill()
+            driver.wait(timeout=30)
+            assert record.get("prompt_id"), "the job was never queued"
+            assert client.in_queue(record["prompt_id"])
+        finally:
+            client.interrupt(first)
+    left = json.loads((out / "manifest.json").read_text())["jobs"]
+    assert [r["status"] for r in left.values()] == ["running"]  # SIGKILL: nothing could tidy up
+
+    again = queue_cli(files, out, a, jobs="one.csv")
+    assert again.returncode == 0, again.stderr
+    picked = f'picked up its earlier prompt box.glb "picked up later" on {a.url} as {record["prompt_id"]}'
+    assert picked in again.stderr
+    ran = [e for e in history(a).values() if e["outputs"].get("9", {}).get("text") == ["picked up later"]]
+    assert len(ran) == 1, "the job ran once, from the first run's prompt"
+    (done,) = json.loads((out / "manifest.json").read_text())["jobs"].values()
+    assert done["status"] == "done" and done["prompt_id"] == record["prompt_id"]
+    assert validate(out / done["output"])[0]["numErrors"] == 0
+
+
+def test_timeout_counts_from_when_the_prompt_runs(comfy, tmp_path):
+    """A prompt waiting behind a long one is not timed out for the wait, and the wait reports where
+    the prompt is (ComfyClient.wait).
+
+    Driven by the server's own signals, not by sleeps: the quick prompt is queued behind a long
+    SDSOptimize, the wait starts once the long one reports progress (so it holds the queue), and
+    the long one is interrupted only after the wait has reported the quick prompt still queued for
+    longer than its timeout. The quick prompt's input is unique, so no cached result can change
+    the path it takes.
+    """
+    from flashtex.client.http import ComfyClient
+
+    tag = uuid.uuid4().hex
+    long = long_graph(comfy, tmp_path)
     quick = {"1": node("PrimitiveStringMultiline", value=tag), "2": node("PreviewAny", source=["1", 0])}
     timeout = 4.0
     client = ComfyClient(comfy.url)

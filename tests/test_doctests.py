@@ -18,7 +18,7 @@ import flashtex
 
 # __main__ runs the command line when imported.
 MODULES = sorted(
-    m.name for m in pkgutil.iter_modules(flashtex.__path__, "flashtex.") if m.name != "flashtex.__main__"
+    m.name for m in pkgutil.walk_packages(flashtex.__path__, "flashtex.") if not m.name.endswith(".__main__")
 )
 
 

@@ -6,19 +6,11 @@ import json
 
 import pytest
 
-from flashtex.batch import (
-    MESH_EXTENSIONS,
-    JobsFileError,
-    WorkflowError,
-    check_api_workflow,
-    job_id,
-    load_jobs,
-    output_names,
-    patch_workflow,
-    upload_name,
-)
-from flashtex.comfy_client import format_execution_error, format_prompt_error, output_files
-from flashtex.model_files import MODEL_FILES, check_workflow, combo_options, format_problems
+from flashtex.client.http import format_execution_error, format_prompt_error, output_files
+from flashtex.client.jobs import JobsFileError, load_jobs
+from flashtex.client.model_files import MODEL_FILES, check_workflow, combo_options, format_problems
+from flashtex.client.names import job_id, output_names, upload_name
+from flashtex.client.workflow import WorkflowError, check_api_workflow, patch_workflow
 
 
 def graph() -> dict:
@@ -140,12 +132,6 @@ def test_json_jobs_and_their_errors_with_lines(tmp_path):
         load_jobs(tmp_path / "nope.csv")
 
 
-def test_mesh_extensions_match_the_library():
-    from flashtex.mesh import MESH_EXTENSIONS as LIBRARY
-
-    assert MESH_EXTENSIONS == LIBRARY
-
-
 # -- patching -------------------------------------------------------------------------------------
 
 
@@ -242,12 +228,8 @@ def test_job_id_is_stable_and_covers_every_input():
 
 
 def test_upload_and_output_names(tmp_path):
-    from flashtex.batch import Job
-
     assert upload_name(tmp_path / "my chair (v2).OBJ", "abcdef0123") == "my_chair_v2_abcdef01.obj"
-    job = Job(tmp_path / "chair.glb", "x")
-    files = [("7", {}), ("9", {}), ("9", {})]
-    assert output_names(job, "0123456789abcdef", files) == [
+    assert output_names(tmp_path / "chair.glb", "0123456789abcdef", ["7", "9", "9"]) == [
         "chair_01234567.glb",
         "chair_01234567_9.glb",
         "chair_01234567_9_2.glb",
@@ -343,8 +325,8 @@ def test_model_check_reports_every_missing_file_with_folder_and_source():
 def test_cli_seed_stays_within_the_nodes_range():
     import argparse
 
-    from flashtex.batch import MAX_SEED
-    from flashtex.cli import _seed
+    from flashtex.client.cli import seed as _seed
+    from flashtex.client.jobs import MAX_SEED
 
     assert MAX_SEED == 2**31 - 1 and _seed(str(MAX_SEED)) == MAX_SEED
     for bad in ("-1", str(MAX_SEED + 1)):

@@ -1,4 +1,4 @@
-"""flashtex.comfy_client against a small stand-in server (http.server on 127.0.0.1), not ComfyUI.
+"""flashtex.client.http against a small stand-in server (http.server on 127.0.0.1), not ComfyUI.
 
 The stand-in answers each (method, path) with the replies a test scripts, in order (the last one
 repeats), and records every request, so the tests check both what the client sends and what it
@@ -16,7 +16,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import pytest
 
-from flashtex.comfy_client import (
+from flashtex.client.http import (
     START_HINT,
     ComfyClient,
     ComfyError,
@@ -361,11 +361,6 @@ def test_download_writes_the_file_and_names_a_missing_one(server, client, tmp_pa
     assert sorted(p.name for p in tmp_path.rglob("*") if p.is_file()) == ["out.glb"]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="library bug: http.client's read(amt) returns b'' at EOF without checking Content-Length, "
-    "so download() saves a truncated reply as the whole file (over the old one)",
-)
 def test_a_download_that_breaks_off_leaves_no_file(server, client, tmp_path):
     (tmp_path / "out.glb").write_bytes(b"the old file")
     server.script("GET", "/view", Reply(b"half a file", missing=1000))

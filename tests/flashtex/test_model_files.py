@@ -1,9 +1,9 @@
-"""flashtex.model_files: the publication table, and a workflow's loader inputs checked against a
+"""flashtex.client.model_files: the publication table, and a workflow's loader inputs checked against a
 server's ``/object_info`` (here made from a fake ``models/`` tree, listed as ComfyUI lists it)."""
 
 import pytest
 
-from flashtex.model_files import (
+from flashtex.client.model_files import (
     LOADER_FOLDERS,
     MODEL_EXTENSIONS,
     MODEL_FILES,
@@ -230,13 +230,19 @@ def test_problems_are_plain_records():
         p.kind = "node"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="library bug: with no known folder the report reads "
-    "'put it in ComfyUI/models/the models sub-folder for that loader/'",
-)
 def test_a_model_of_an_unknown_loader_gets_a_readable_place(models):
     graph = {"9": node("MyLoader", weights="custom.gguf")}
     text = format_problems(check_workflow(graph, object_info(models)), SERVER)
     assert "custom.gguf (node 9 MyLoader.weights): put it in" in text
     assert "models/the models sub-folder" not in text
+    assert "put it in the models folder for that loader" in text
+
+
+def test_the_report_names_the_servers_own_model_folders(models):
+    graph = {"3": node("VAELoader", vae_name="missing.safetensors")}
+    folders = {"vae": ["/srv/comfy/models/vae", "/mnt/shared/vae"]}
+    text = format_problems(check_workflow(graph, object_info(models)), SERVER, folders)
+    assert "put it in /srv/comfy/models/vae/" in text and "ComfyUI/models/vae" not in text
+    # A server that does not say keeps the ComfyUI/models/<folder> wording.
+    plain = format_problems(check_workflow(graph, object_info(models)), SERVER)
+    assert "put it in ComfyUI/models/vae/" in plain

@@ -8,10 +8,13 @@ It speaks the same endpoints the ComfyUI frontend uses::
     GET  /history/<id>   {id: {"prompt", "outputs", "status": {"status_str", "completed", "messages"}}}
     GET  /view           a file from output/ (or input/, temp/)
     GET  /object_info    every node's inputs, with the options of each combo (model files, ...)
+    GET  /queue          {"queue_running": [...], "queue_pending": [...]}, items [number, prompt id, ...]
+    GET  /internal/folder_paths   {folder name: [paths]}, where the server looks for model files
     POST /queue          {"delete": [prompt ids]}
     POST /interrupt      {"prompt_id": id} stops that prompt if it is running
 
-Progress is followed by polling ``/history``; no websocket is needed.
+A prompt's end is found by polling ``/history``; its running node and step come from the
+websocket (:mod:`flashtex.client.progress`).
 """
 
 from __future__ import annotations
@@ -272,9 +275,29 @@ class ComfyClient:
 
     def pending(self, prompt_id: str) -> bool:
         """Whether the prompt still waits in the server's queue (``GET /queue``), not yet running."""
+        return prompt_id in self._queue_ids(("queue_pending",))
+
+    def in_queue(self, prompt_id: str) -> bool:
+        """Whether the prompt is running or waiting to run on the server."""
+        return prompt_id in self._queue_ids(("queue_running", "queue_pending"))
+
+    def _queue_ids(self, keys: tuple[str, ...]) -> set[str]:
         body = self._json("GET", "/queue", timeout=min(self.request_timeout, 10.0))
-        items = body.get("queue_pending", []) if isinstance(body, dict) else []
-        return any(isinstance(item, list) and len(item) > 1 and item[1] == prompt_id for item in items)
+        items = [i for k in keys for i in (body.get(k, []) if isinstance(body, dict) else [])]
+        return {item[1] for item in items if isinstance(item, list) and len(item) > 1}
+
+    def folder_paths(self) -> dict[str, list[str]]:
+        """``GET /internal/folder_paths``: where the server looks for each kind of model file
+        (``{"checkpoints": ["/.../models/checkpoints", ...], ...}``); {} when it does not say."""
+        try:
+            body = self._json("GET", "/internal/folder_paths", timeout=min(self.request_timeout, 10.0))
+        except ServerUnreachable:
+            raise
+        except ComfyError:
+            return {}
+        if not isinstance(body, dict):
+            return {}
+        return {str(k): [str(p) for p in v] for k, v in body.items() if isinstance(v, list)}
 
     def wait(
         self,
@@ -358,6 +381,8 @@ class ComfyClient:
             with exc:
                 raise ComfyError(f"download of {where}: HTTP {exc.code}") from exc
         try:
+            length = resp.headers.get("Content-Length")
+            got = 0
             with resp, open(part, "wb") as f:
                 while True:
                     try:
@@ -367,6 +392,10 @@ class ComfyClient:
                     if not block:
                         break
                     f.write(block)
+                    got += len(block)
+            # http.client's read(amt) ends quietly at a closed connection: count the bytes.
+            if length is not None and length.isdigit() and got != int(length):
+                raise ServerUnreachable(self.url, f"download of {where} broke off: {got} of {length} bytes")
             os.replace(part, dest)
         finally:
             part.unlink(missing_ok=True)

@@ -152,8 +152,18 @@ def check_workflow(graph: dict, object_info: dict, skip: set[tuple[str, str]] = 
     return problems
 
 
-def format_problems(problems: list, server: str) -> str:
-    """The report for :func:`check_workflow`'s problems: what is missing, where it goes, where to get it."""
+def format_problems(problems: list, server: str, folders: dict[str, list[str]] | None = None) -> str:
+    """The report for :func:`check_workflow`'s problems: what is missing, where it goes, where to get it.
+
+    ``folders`` is the server's own ``/internal/folder_paths`` (the folders it really reads each
+    kind of model from); without it a file is said to go in ``ComfyUI/models/<folder>/``.
+    """
+    folders = folders or {}
+
+    def where_to(folder: str) -> str:
+        paths = folders.get(folder) or []
+        return paths[0].rstrip("/\\") + "/" if paths else f"ComfyUI/models/{folder}/"
+
     models = [p for p in problems if p.kind == "model"]
     lines = []
     if models:
@@ -166,8 +176,9 @@ def format_problems(problems: list, server: str) -> str:
             users = [p for p in models if p.value == value]
             where = ", ".join(f"node {p.node_id} {p.class_type}.{p.input_name}" for p in users)
             entry = published(value)
-            folder = users[0].folder or "the models sub-folder for that loader"
-            lines.append(f"  - {value} ({where}): put it in ComfyUI/models/{folder}/")
+            folder = users[0].folder
+            into = where_to(folder) if folder else "the models folder for that loader"
+            lines.append(f"  - {value} ({where}): put it in {into}")
             if entry is None:
                 lines.append("      not a file FlashTex publishes: get it where the workflow's author says")
                 continue
@@ -177,7 +188,7 @@ def format_problems(problems: list, server: str) -> str:
             for i, (file, url) in enumerate(zip(entry.files, entry.urls(), strict=True)):
                 save_as = entry.save_as[i] if i < len(entry.save_as) else file
                 rename = f", saved as {save_as}" if save_as != file else ""
-                lines.append(f"      download {url} into ComfyUI/models/{entry.folder}/{rename}")
+                lines.append(f"      download {url} into {where_to(entry.folder)}{rename}")
             if entry.note:
                 lines.append(f"      ({entry.note})")
         lines.append("  ComfyUI lists new model files without a restart; refresh or restart it if not.")

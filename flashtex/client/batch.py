@@ -1,0 +1,244 @@
+"""A batch: a jobs file run through a workflow into a folder with a manifest, on a backend.
+
+``run_batch`` reads the jobs file and the workflow, sets bad rows aside (reported in the
+manifest and the summary; the good rows still run), skips jobs the manifest has done, and hands
+the rest to a backend: the local scheduler over one or more ComfyUI servers
+(:mod:`flashtex.client.local`) or Ray actors each owning a server (:mod:`flashtex.client.ray_queue`).
+Both run each job with :func:`flashtex.client.single_job.run_job` and report through
+:class:`Batch`, which keeps the manifest and the summary.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..paths import file_digest
+from .http import ComfyError
+from .jobs import BadRow, Job, read_jobs
+from .manifest import BatchSummary, Manifest
+from .names import job_id, output_names
+from .report import BatchProgress, Log, stderr_line
+from .single_job import JobResult, is_permanent
+from .workflow import WorkflowError, load_workflow, patch_workflow, workflow_digest
+
+
+@dataclass
+class Task:
+    """One job of this run; ``earlier`` is ``(server URL, prompt id)`` of a prompt an earlier,
+    interrupted run left for it."""
+
+    job: Job
+    jid: str
+    digest: str
+    earlier: tuple[str, str] | None = None
+    attempts: int = 0
+    started: float = 0.0
+
+
+class Batch:
+    """The jobs of a run, with the manifest and summary every backend reports to."""
+
+    def __init__(
+        self,
+        jobs_path: str | os.PathLike,
+        workflow_path: str | os.PathLike,
+        out_dir: str | os.PathLike,
+        retries: int,
+        log: Log = stderr_line,
+        bar: bool | None = None,
+    ) -> None:
+        self.t0 = time.monotonic()
+        self.retries = retries
+        self.out = Path(out_dir)
+        jobs, bad = read_jobs(jobs_path)
+        self.graph = load_workflow(workflow_path)
+        self.manifest = Manifest(self.out / "manifest.json", str(workflow_path))
+        wf = workflow_digest(self.graph)
+        self.tasks: list[Task] = []
+        seen: dict[str, int] = {}
+        for job in jobs:
+            try:
+                patch_workflow(self.graph, "mesh.glb", job.prompt, job.seed, job.negative, "0" * 16)
+                digest = file_digest(job.mesh, whole=True)
+            except WorkflowError as exc:
+                bad.append(_bad(job, f"the workflow cannot take this job: {exc}"))
+                continue
+            except OSError as exc:
+                bad.append(_bad(job, f"mesh {job.mesh_text!r} cannot be read: {exc.strerror or exc}"))
+                continue
+            jid = job_id(digest, job.prompt, job.seed, job.negative, wf)
+            if jid in seen:
+                log(
+                    f"line {job.line} repeats line {seen[jid]} (same mesh, prompt, seed, negative): done once"
+                )
+                continue
+            seen[jid] = job.line
+            self.tasks.append(Task(job, jid, digest, self.manifest.earlier_prompt(jid)))
+        bad.sort(key=lambda r: r.line)
+        self.summary = BatchSummary(total=len(self.tasks) + len(bad), bad_rows=len(bad))
+        self.progress = BatchProgress(self.summary.total, log, bar)
+        self.manifest.set_bad_rows(bad)
+        for row in bad:
+            self.summary.failures.append(f"{row.label} (line {row.line}): {row.error}")
+            self.progress.advance()
+            self.line(f"{self._count()} BAD ROW line {row.line} {row.label}: {row.error}")
+        self.todo: list[Task] = []
+        for task in self.tasks:
+            if self.manifest.is_done(task.jid):
+                self.summary.skipped += 1
+                self.progress.advance()
+                done_before = self.out / self.manifest.get(task.jid)["outputs"][0]
+                self.line(f"{self._count()} skip {task.job.label}: done before -> {done_before}")
+            else:
+                self.todo.append(task)
+
+    def line(self, text: str) -> None:
+        self.progress.line(text)
+
+    def _count(self) -> str:
+        s = self.summary
+        return f"[{s.finished + s.bad_rows}/{s.total}]"
+
+    def dest(self, task: Task, node_ids: list[str]) -> list[Path]:
+        """Where a job's GLBs go (one per ExportGLB output, in ``node_ids`` order)."""
+        return [self.out / n for n in output_names(task.job.mesh, task.jid, node_ids)]
+
+    def started(self, task: Task, server: str) -> None:
+        task.started = task.started or time.monotonic()
+        job = task.job
+        self.manifest.update(
+            task.jid,
+            mesh=job.mesh_text or str(job.mesh),
+            prompt=job.prompt,
+            seed=job.seed,
+            negative=job.negative,
+            line=job.line,
+            status="running",
+            server=server,
+            prompt_id=None,
+            outputs=[],
+            output=None,
+            seconds=None,
+            error=None,
+            attempts=task.attempts,
+        )
+
+    def queued(self, task: Task, server: str, prompt_id: str, picked_up: bool = False) -> None:
+        self.manifest.update(task.jid, server=server, prompt_id=prompt_id)
+        how = "picked up its earlier prompt" if picked_up else "queued"
+        self.line(f"      {how} {task.job.label} on {server} as {prompt_id}")
+
+    def done(self, task: Task, result: JobResult) -> None:
+        secs = time.monotonic() - task.started
+        names = [os.path.relpath(p, self.out) for p in result.files]
+        self.summary.done += 1
+        self.manifest.update(
+            task.jid,
+            status="done",
+            prompt_id=result.prompt_id,
+            outputs=names,
+            output=names[0],
+            seconds=round(secs, 1),
+            error=None,
+            attempts=task.attempts + 1,
+        )
+        self.progress.advance()
+        self.line(f"{self._count()} done {task.job.label} -> {self.out / names[0]} ({secs:.0f} s)")
+
+    def failed(self, task: Task, server: str | None, exc: BaseException | str, retry: bool = True) -> bool:
+        """Record a failed attempt; True when the job should be tried again (the caller does).
+
+        No retry for a failure a retry cannot change (:func:`is_permanent`), nor past the retries."""
+        task.attempts += 1
+        message = exc if isinstance(exc, str) else _message(exc)
+        permanent = not isinstance(exc, str) and is_permanent(exc)
+        where = f" on {server}" if server else ""
+        if retry and not permanent and task.attempts <= self.retries:
+            self.line(f"      retry {task.job.label}: attempt {task.attempts} failed{where}: {message}")
+            self.manifest.update(task.jid, status="retrying", error=message, attempts=task.attempts)
+            return True
+        secs = time.monotonic() - task.started if task.started else 0.0
+        self.summary.failed += 1
+        self.summary.failures.append(f"{task.job.label} (line {task.job.line}): {message}")
+        self.manifest.update(
+            task.jid, status="failed", error=message, attempts=task.attempts, seconds=round(secs, 1)
+        )
+        self.progress.advance()
+        why = " (not retried: the same input fails the same way)" if permanent and self.retries else ""
+        self.line(
+            f"{self._count()} FAILED {task.job.label}{where} after {task.attempts} attempt(s): {message}{why}"
+        )
+        return False
+
+    def interrupted(self) -> None:
+        """The run was stopped (Ctrl-C): no job stays marked running."""
+        ids = self.manifest.mark_interrupted()
+        self.progress.close()
+        if ids:
+            stderr_line(
+                f"flashtex queue: interrupted; {len(ids)} job(s) marked interrupted in {self.manifest.path}"
+            )
+
+    def finish(self) -> BatchSummary:
+        self.progress.close()
+        s = self.summary
+        secs = time.monotonic() - self.t0
+        self.line(
+            f"flashtex queue: {s.done + s.skipped}/{s.total} done ({s.skipped} skipped as done before), "
+            f"{s.failed} failed, {s.bad_rows} bad row(s), in {secs:.0f} s; manifest {self.manifest.path}"
+        )
+        for text in s.failures:
+            self.line(f"  failed: {text}")
+        return s
+
+
+def _bad(job: Job, error: str) -> BadRow:
+    return BadRow(job.line, job.mesh_text or str(job.mesh), job.prompt, error)
+
+
+def _message(exc: BaseException) -> str:
+    return str(exc) if isinstance(exc, ComfyError | ValueError | OSError) else repr(exc)
+
+
+def run_batch(
+    jobs_path: str | os.PathLike,
+    workflow_path: str | os.PathLike,
+    servers: list[str],
+    out_dir: str | os.PathLike,
+    retries: int = 1,
+    timeout: float = 3600.0,
+    max_in_flight: int = 2,
+    poll: float = 0.5,
+    log: Log = stderr_line,
+) -> BatchSummary:
+    """Run every job of a jobs file over running ComfyUI ``servers`` (the local scheduler).
+
+    Each job goes to the server with the smallest queue, at most ``max_in_flight`` of this
+    run's jobs per server. A failed attempt (server gone, timeout, out of memory) is tried again
+    up to ``retries`` times, on another server when one is free; a failure a retry cannot change
+    (the server refused the workflow, a node refused its input) is not. Bad rows of the jobs
+    file are reported and the others run. ``out_dir/manifest.json`` is rewritten after every
+    change; jobs recorded as done whose GLBs exist are skipped, and a job whose prompt an
+    interrupted run left on a server is picked up there.
+
+    Raises:
+        JobsFileError, WorkflowError: a jobs file or workflow that is unusable as a whole.
+        ComfyError: no server usable at the start.
+    """
+    from .local import run_local
+
+    if retries < 0 or max_in_flight < 1 or timeout <= 0:
+        raise ValueError("--retries must be >= 0, --max-in-flight >= 1 and --timeout > 0")
+    if not servers:
+        raise ValueError("give at least one --server")
+    batch = Batch(jobs_path, workflow_path, out_dir, retries, log)
+    try:
+        if batch.todo:
+            run_local(batch, servers, timeout, max_in_flight, poll)
+    except KeyboardInterrupt:
+        batch.interrupted()
+        raise
+    return batch.finish()

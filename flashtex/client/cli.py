@@ -1,0 +1,157 @@
+"""The ``texture`` and ``queue`` commands of ``python -m flashtex`` (parsers and handlers)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..mesh_header import MESH_EXTENSIONS
+from .http import DEFAULT_URL
+from .jobs import MAX_SEED
+from .workflow import DEFAULT_WORKFLOW
+
+QUEUE_EPILOG = f"""\
+JOBS is a CSV file with the header mesh,prompt[,seed][,negative], or a JSON list of objects with
+those keys; mesh paths are relative to the jobs file's folder. An empty prompt or negative keeps
+the workflow's own text; no seed keeps its seeds. A row that cannot run (missing or unreadable
+mesh, bad seed) is reported in the summary and the manifest, and the other rows still run.
+
+Each job's mesh is uploaded to the server's input/3d, a copy of the workflow is patched (LoadMesh
+mesh_file; nodes titled "Positive prompt"/"Negative prompt"; KSampler/SDSOptimize/HashGridTexture
+seeds; ExportGLB filename_prefix flashtex/batch/<job id>) and queued on the server with the
+shortest queue. The GLBs land in OUT as <mesh>_<id>.glb; OUT/manifest.json records every job, so
+running the same command again skips the jobs already done, picks up prompts an interrupted run
+left on a server and retries the failed ones. A job whose input the server refuses (a junk mesh,
+a bad value) is not retried.
+
+--ray runs the jobs on a Ray cluster instead (pip install 'flashtex[ray]'): one actor per GPU
+(per CPU slot on a node without one), each starting its own ComfyUI with this pack, or, with
+--server, one actor per server given, attached to it; see the README's "Many machines".
+
+Exit status: 0 when every job is done, 1 when some failed or some rows were bad, 2 for bad
+arguments or no usable server. Default server: {DEFAULT_URL}."""
+
+TEXTURE_EPILOG = f"""\
+Runs the workflow (default: the pack's workflows/{DEFAULT_WORKFLOW.name}) on a running ComfyUI with
+this pack installed: start one in the ComfyUI folder with `python main.py --listen 127.0.0.1`.
+Model files the workflow needs and the server lacks are all reported before anything is queued.
+Exit status: 0 done, 1 the job failed on the server, 2 bad arguments, no server or missing files."""
+
+
+def seed(text: str) -> int:
+    value = int(text)
+    if not 0 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"a seed is a whole number in 0..{MAX_SEED}")
+    return value
+
+
+def add_texture(sub) -> None:
+    tex = sub.add_parser(
+        "texture",
+        help="texture one mesh through a running ComfyUI; write its GLB",
+        epilog=TEXTURE_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    tex.add_argument("mesh", help=f"mesh file ({', '.join(MESH_EXTENSIONS)})")
+    tex.add_argument("prompt", help="what the texture should look like")
+    tex.add_argument("-o", "--output", required=True, help="GLB file to write")
+    tex.add_argument("--server", default=DEFAULT_URL, help=f"ComfyUI address (default {DEFAULT_URL})")
+    tex.add_argument("--workflow", help="API-format workflow (default: the bundled relightable one)")
+    tex.add_argument("--seed", type=seed, help="seed for the workflow's samplers and texture field")
+    tex.add_argument("--negative", default="", help='negative prompt (node titled "Negative prompt")')
+    tex.add_argument("--timeout", type=float, default=3600.0, help="seconds to wait for the job")
+    tex.set_defaults(run=texture)
+
+
+def add_queue(sub) -> None:
+    q = sub.add_parser(
+        "queue",
+        help="texture every mesh of a jobs file (CSV/JSON) over ComfyUI servers or a Ray cluster",
+        epilog=QUEUE_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    q.add_argument("jobs", help="jobs file: CSV (mesh,prompt[,seed][,negative]) or a JSON list")
+    q.add_argument("--workflow", required=True, help="API-format workflow (ComfyUI: Export (API))")
+    q.add_argument(
+        "--server", action="append", help=f"ComfyUI address; repeat for several (default {DEFAULT_URL})"
+    )
+    q.add_argument("--out", required=True, help="folder for the GLBs and manifest.json")
+    q.add_argument("--retries", type=int, default=1, help="tries again after a failure (default 1)")
+    q.add_argument("--timeout", type=float, default=3600.0, help="seconds one job may take (default 3600)")
+    q.add_argument(
+        "--max-in-flight", type=int, default=2, help="jobs of this run at a time per server (default 2)"
+    )
+    ray = q.add_argument_group("Ray (many machines)")
+    ray.add_argument(
+        "--ray",
+        nargs="?",
+        const="",
+        metavar="ADDRESS",
+        help="run on Ray: a cluster's address as ray.init takes it (auto, ray://host:10001, "
+        "host:6379); none starts a local cluster",
+    )
+    ray.add_argument("--workers", type=int, help="Ray actors (default: one per GPU, or per CPU slot)")
+    ray.add_argument("--comfyui", help="the ComfyUI folder on every node (default: found from the pack)")
+    ray.add_argument("--cpu", action="store_true", help="the workers' ComfyUI runs on the CPU (--cpu)")
+    ray.add_argument(
+        "--shared-out", action="store_true", help="every node mounts --out: workers write the GLBs there"
+    )
+    q.set_defaults(run=queue)
+
+
+def texture(args: argparse.Namespace) -> int:
+    from .http import ComfyError, ServerUnreachable
+    from .texture import run_texture
+
+    try:
+        run_texture(
+            args.mesh,
+            args.prompt,
+            args.output,
+            server=args.server,
+            workflow=args.workflow,
+            seed=args.seed,
+            negative=args.negative,
+            timeout=args.timeout,
+        )
+    except ServerUnreachable:
+        raise
+    except ComfyError as exc:
+        print(f"flashtex texture: failed: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def queue(args: argparse.Namespace) -> int:
+    if args.ray is not None:
+        from .ray_queue import run_ray_batch
+
+        summary = run_ray_batch(
+            args.jobs,
+            args.workflow,
+            args.out,
+            address=args.ray or None,
+            workers=args.workers,
+            comfyui=args.comfyui,
+            cpu=args.cpu,
+            shared_out=args.shared_out,
+            retries=args.retries,
+            timeout=args.timeout,
+            urls=args.server,
+        )
+    else:
+        from .batch import run_batch
+
+        ray_only = [f for f in ("workers", "comfyui", "cpu", "shared_out") if getattr(args, f)]
+        if ray_only:
+            raise ValueError(f"--{ray_only[0].replace('_', '-')} is an option of --ray")
+        summary = run_batch(
+            args.jobs,
+            args.workflow,
+            args.server or [DEFAULT_URL],
+            args.out,
+            retries=args.retries,
+            timeout=args.timeout,
+            max_in_flight=args.max_in_flight,
+        )
+    return 0 if summary.ok else 1

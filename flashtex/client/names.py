@@ -1,0 +1,51 @@
+"""Job ids and the file names a job's mesh is uploaded as and its GLBs are saved as."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+from pathlib import Path
+
+from .workflow import workflow_digest
+
+_UNSAFE = re.compile(r"[^A-Za-z0-9._-]+")
+
+
+def safe_stem(path: Path) -> str:
+    """The file's stem with every run of characters other than ``A-Za-z0-9._-`` made one ``_``.
+
+    >>> safe_stem(Path("my chair (v2).obj"))
+    'my_chair_v2'
+    """
+    return _UNSAFE.sub("_", path.stem).strip("._") or "mesh"
+
+
+def job_id(mesh_digest: str, prompt: str, seed: int | None, negative: str, workflow: dict | str) -> str:
+    """A job's stable id (16 hex digits) from the mesh file's content digest, the prompt, seed,
+    negative prompt and the workflow's content: the same job gets the same id on every run."""
+    wf = workflow if isinstance(workflow, str) else workflow_digest(workflow)
+    key = json.dumps([mesh_digest, prompt, seed, negative, wf], separators=(",", ":"))
+    return hashlib.sha256(key.encode()).hexdigest()[:16]
+
+
+def upload_name(mesh: Path, digest: str) -> str:
+    """The name a mesh is uploaded as: its stem (safe characters only) and 8 digest digits, so
+    two different ``chair.obj`` files never overwrite each other on the server."""
+    return f"{safe_stem(mesh)[:60]}_{digest[:8]}{mesh.suffix.lower()}"
+
+
+def output_names(mesh: Path, jid: str, node_ids: list[str]) -> list[str]:
+    """File names for a job's GLBs, one per ExportGLB output in ``node_ids`` order:
+    ``<mesh-stem>_<id8>.glb``, then ``..._<node id>[_<k>].glb``."""
+    stem = safe_stem(mesh)
+    names, seen = [], set()
+    for i, node_id in enumerate(node_ids):
+        name = f"{stem}_{jid[:8]}" if i == 0 else f"{stem}_{jid[:8]}_{node_id}"
+        k = 1
+        while name in seen:
+            k += 1
+            name = f"{stem}_{jid[:8]}_{node_id}_{k}"
+        seen.add(name)
+        names.append(name + ".glb")
+    return names

@@ -1,0 +1,291 @@
+"""The Ray backend of ``python -m flashtex queue --ray``: one actor per GPU, each owning a ComfyUI.
+
+Each :class:`ComfyWorker` actor starts a ComfyUI server with this pack on its own node (on
+127.0.0.1, so nothing of it is reachable from outside the node), or attaches to a server URL it
+is given, and runs jobs with the same :func:`~flashtex.client.single_job.run_job` as the local
+client. The mesh travels to the actor and the GLBs come back through Ray's object store (or
+are written straight into ``--out`` when every node mounts it). The driver hands each free actor
+the next job and writes the manifest, so a re-run resumes as it does locally.
+
+Faults are Ray's to handle, within bounds: when an actor's ComfyUI dies the actor exits, Ray
+restarts it (``max_restarts``; its constructor starts a fresh server) and runs the job again
+(``max_task_retries``); a lost node's actors are restarted elsewhere the same way. A failure
+that may go another way on a second try (a timeout, out of memory) is retried by Ray too
+(``retry_exceptions``); one that cannot (the server refused the input) comes back at once.
+
+Ray is an optional dependency (``pip install 'flashtex[ray]'``); nothing here imports it at
+module level.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+import uuid
+from pathlib import Path
+
+from .batch import Batch, Task
+from .http import ComfyClient, ComfyError
+from .jobs import Job
+from .model_files import check_workflow, format_problems
+from .report import Log, stderr_line
+from .server import PACK_ROOT, ComfyProcess
+from .single_job import JobResult, is_permanent, run_job
+from .workflow import LOAD_MESH
+
+INSTALL_HINT = (
+    "--ray needs Ray on this machine and every node: pip install 'flashtex[ray]' (or pip install ray)"
+)
+
+
+def import_ray():
+    """The ``ray`` module; RuntimeError with the install command when it is missing."""
+    try:
+        import ray
+    except ImportError as exc:
+        raise RuntimeError(INSTALL_HINT) from exc
+    return ray
+
+
+class RetryableJobError(RuntimeError):
+    """A job failed in a way a second attempt may not (timeout, out of memory, interrupted)."""
+
+
+class ComfyWorker:
+    """One ComfyUI server and the jobs run on it; the body of a Ray actor (see :func:`worker_class`).
+
+    ``url``: attach to that running server; otherwise start one from ``comfyui`` (a folder,
+    default :func:`~flashtex.client.server.find_comfyui`), ``--cpu`` when ``cpu``.
+    """
+
+    def __init__(self, index: int, comfyui: str | None, url: str | None, cpu: bool, timeout_s: float) -> None:
+        self.index = index
+        self.server = None
+        if url is None:
+            self.server = ComfyProcess(comfyui, args=("--cpu",) if cpu else (), die_with_parent=True)
+            self.server.start(timeout_s)
+            url = self.server.url
+        self.client = ComfyClient(url)
+        self.client_id = uuid.uuid4().hex
+        self.node = _node_ip()
+
+    def info(self) -> dict:
+        """Where this worker runs: ``{"index", "node", "url", "pid", "server_pid"}``."""
+        return {
+            "index": self.index,
+            "node": self.node,
+            "url": self.client.url,
+            "pid": os.getpid(),
+            "server_pid": self.server.pid if self.server else None,
+        }
+
+    def check(self, graph: dict) -> str:
+        """What this server lacks for the workflow (node classes, model files), "" when nothing."""
+        problems = check_workflow(graph, self.client.object_info(), skip={(LOAD_MESH, "mesh_file")})
+        return format_problems(problems, self.client.url, self.client.folder_paths()) if problems else ""
+
+    def run(
+        self, graph: dict, job: dict, mesh: bytes, jid: str, digest: str, timeout: float, out: str | None
+    ) -> dict:
+        """Run one job; ``job`` has the :class:`~flashtex.client.jobs.Job` fields (mesh: its name).
+
+        Returns ``{"prompt_id", "files": [(name, bytes or None)], "error", "worker"}``: GLB
+        bytes, or None for files written into ``out`` (a folder every node mounts). A failure a
+        retry cannot change comes back as ``error``; others raise for Ray to retry.
+        """
+        label = Job(Path(job["mesh"]), job["prompt"]).label
+        with tempfile.TemporaryDirectory(prefix="flashtex-ray-") as tmp:
+            mesh_path = Path(tmp) / Path(job["mesh"]).name
+            mesh_path.write_bytes(mesh)
+            local = Job(mesh_path, job["prompt"], job["seed"], job["negative"], job["line"], job["mesh"])
+            folder = Path(out) if out else Path(tmp) / "out"
+
+            def dest(node_files):
+                from .names import output_names
+
+                return [folder / n for n in output_names(Path(job["mesh"]), jid, [n for n, _ in node_files])]
+
+            try:
+                result = run_job(
+                    self.client,
+                    graph,
+                    local,
+                    jid,
+                    dest,
+                    timeout,
+                    self.client_id,
+                    digest=digest,
+                    on_status=lambda line: print(f"{label}: {line}", flush=True),
+                )
+            except Exception as exc:  # noqa: BLE001 - sorted below: permanent, server lost, retryable
+                if is_permanent(exc):
+                    return {"prompt_id": None, "files": [], "error": str(exc), "worker": self.info()}
+                if self.server is not None and not self.server.alive():
+                    # The server died: end this actor so Ray restarts it (a fresh server) and
+                    # runs the job again there.
+                    print(f"{label}: ComfyUI at {self.client.url} died; restarting this worker", flush=True)
+                    os._exit(1)
+                message = str(exc) if isinstance(exc, ComfyError | ValueError | OSError) else repr(exc)
+                raise RetryableJobError(message) from None
+            files = [(p.name, None if out else p.read_bytes()) for p in result.files]
+        return {"prompt_id": result.prompt_id, "files": files, "error": None, "worker": self.info()}
+
+    def stop(self) -> None:
+        if self.server is not None:
+            self.server.stop()
+
+
+def _node_ip() -> str:
+    try:
+        import ray
+
+        return ray.util.get_node_ip_address()
+    except Exception:  # noqa: BLE001 - only for reports
+        return "?"
+
+
+def worker_class(ray, num_gpus: float, num_cpus: float, restarts: int):
+    """:class:`ComfyWorker` as a Ray actor class with its resources and fault settings."""
+    return ray.remote(
+        num_gpus=num_gpus,
+        num_cpus=num_cpus,
+        max_restarts=restarts,
+        max_task_retries=restarts,
+    )(ComfyWorker)
+
+
+def run_ray_batch(
+    jobs_path: str | os.PathLike,
+    workflow_path: str | os.PathLike,
+    out_dir: str | os.PathLike,
+    address: str | None = None,
+    workers: int | None = None,
+    comfyui: str | None = None,
+    cpu: bool = False,
+    shared_out: bool = False,
+    retries: int = 1,
+    timeout: float = 3600.0,
+    urls: list[str] | None = None,
+    start_timeout: float = 300.0,
+    log: Log = stderr_line,
+):
+    """Run a jobs file on Ray; see the module docstring and ``queue --help``.
+
+    ``address`` as ``ray.init`` takes it (None: a local cluster of this machine). ``workers``
+    actors (default: one per GPU of the cluster, or one per CPU when it has none); with ``urls``
+    one actor per URL, attached to that running server. ``retries`` bounds Ray's restarts of an
+    actor and its retries of a job.
+
+    Returns:
+        The :class:`~flashtex.client.manifest.BatchSummary`.
+    """
+    ray = import_ray()
+    if retries < 0 or timeout <= 0 or (workers is not None and workers < 1):
+        raise ValueError("--retries must be >= 0, --timeout > 0 and --workers >= 1")
+    batch = Batch(jobs_path, workflow_path, out_dir, retries, log)
+    started_here = not ray.is_initialized()
+    if started_here:
+        # Workers import the pack from where the driver has it, whether installed or a checkout.
+        path = os.pathsep.join(p for p in (str(PACK_ROOT), os.environ.get("PYTHONPATH")) if p)
+        ray.init(address=address, runtime_env={"env_vars": {"PYTHONPATH": path}}, log_to_driver=True)
+    actors = []
+    try:
+        if batch.todo:
+            actors = _start_workers(ray, batch, workers, comfyui, cpu, retries, urls, start_timeout)
+            _dispatch(ray, batch, actors, timeout, str(batch.out.resolve()) if shared_out else None)
+    except KeyboardInterrupt:
+        batch.interrupted()
+        raise
+    finally:
+        for actor in actors:
+            ray.kill(actor, no_restart=True)
+        if started_here:
+            ray.shutdown()
+    return batch.finish()
+
+
+def _start_workers(ray, batch: Batch, workers, comfyui, cpu, retries, urls, start_timeout) -> list:
+    resources = ray.cluster_resources()
+    gpus = int(resources.get("GPU", 0))
+    count = len(urls) if urls else workers or gpus or max(1, int(resources.get("CPU", 1)))
+    cls = worker_class(ray, 1 if gpus and not cpu and not urls else 0, 1 if not gpus or cpu else 0, retries)
+    batch.line(f"ray: starting {count} worker(s) on {resources.get('CPU', 0):.0f} CPU / {gpus} GPU")
+    t0 = time.monotonic()
+    actors = [
+        cls.remote(i, comfyui, urls[i] if urls else None, cpu or not gpus, start_timeout)
+        for i in range(count)
+    ]
+    infos = ray.get([a.info.remote() for a in actors])
+    problems = ray.get([a.check.remote(batch.graph) for a in actors])
+    for info, problem in zip(infos, problems, strict=True):
+        batch.line(f"ray: worker {info['index']} on {info['node']}: ComfyUI {info['url']}")
+        if problem:
+            raise ComfyError(f"worker {info['index']} cannot run this workflow:\n{problem}")
+    batch.line(f"ray: {count} worker(s) ready in {time.monotonic() - t0:.0f} s")
+    return actors
+
+
+def _dispatch(ray, batch: Batch, actors: list, timeout: float, shared_out: str | None) -> None:
+    """Give each free actor the next job until every job has an outcome."""
+    todo = list(batch.todo)
+    free = list(range(len(actors)))
+    running: dict = {}  # object ref -> (task, actor index)
+    retry_on = (RetryableJobError,)
+    while todo or running:
+        while todo and free:
+            task, k = todo.pop(0), free.pop(0)
+            job = task.job
+            fields = {
+                "mesh": job.mesh_text or job.mesh.name,
+                "prompt": job.prompt,
+                "seed": job.seed,
+                "negative": job.negative,
+                "line": job.line,
+            }
+            batch.started(task, f"ray worker {k}")
+            ref = (
+                actors[k]
+                .run.options(retry_exceptions=retry_on)
+                .remote(
+                    batch.graph, fields, job.mesh.read_bytes(), task.jid, task.digest, timeout, shared_out
+                )
+            )
+            running[ref] = (task, k)
+        ready, _ = ray.wait(list(running), num_returns=1)
+        task, k = running.pop(ready[0])
+        free.append(k)
+        try:
+            reply = ray.get(ready[0])
+        except Exception as exc:  # noqa: BLE001 - Ray's retries are spent: the job failed
+            batch.failed(task, f"ray worker {k}", _ray_message(exc), retry=False)
+            continue
+        _finish(batch, task, k, reply)
+
+
+def _finish(batch: Batch, task: Task, k: int, reply: dict) -> None:
+    worker = reply["worker"]
+    where = f"ray worker {k} ({worker['node']}, {worker['url']})"
+    batch.manifest.update(task.jid, server=where, prompt_id=reply["prompt_id"])
+    if reply["error"]:
+        batch.failed(
+            task, where, f"{reply['error']} (not retried: the same input fails the same way)", retry=False
+        )
+        return
+    paths = []
+    for name, data in reply["files"]:
+        path = batch.out / name
+        if data is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            part = path.with_name(path.name + f".part{os.getpid()}")
+            part.write_bytes(data)
+            os.replace(part, path)
+        paths.append(path)
+    batch.done(task, JobResult(reply["prompt_id"], paths))
+
+
+def _ray_message(exc: BaseException) -> str:
+    cause = getattr(exc, "cause", None)
+    if cause is not None:
+        return str(cause)
+    return f"{type(exc).__name__}: {str(exc).strip().splitlines()[-1] if str(exc).strip() else ''}"

@@ -1,0 +1,118 @@
+"""One job through one ComfyUI server: upload the mesh, queue the patched workflow, follow it,
+download its GLBs. The ``texture`` command, the local queue and the Ray workers all run this."""
+
+from __future__ import annotations
+
+import math
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..paths import file_digest
+from .http import ComfyClient, ComfyError, ExecutionFailed, PromptRejected, PromptTimeout, output_files
+from .jobs import Job
+from .names import upload_name
+from .progress import ProgressFeed
+from .workflow import EXPORT_GLB, WorkflowError, export_nodes, patch_workflow
+
+UPLOAD_SUBFOLDER = "3d"
+# Exceptions the pack's nodes raise for bad input (library ValueErrors keep their type): the
+# same input fails the same way on any server, so such a job is not tried again.
+_INPUT_EXCEPTIONS = ("ValueError", "MeshError", "MemoryBudgetError", "PathError", "TypeError")
+
+
+@dataclass
+class JobResult:
+    prompt_id: str
+    files: list[Path]
+    picked_up: bool = False  # the prompt was an earlier run's, still on the server
+
+
+def is_permanent(exc: BaseException) -> bool:
+    """Whether a job's failure would happen again on a retry: a workflow the server refuses (node
+    errors: bad values, a missing model), a node that raised on its input (a junk or NaN mesh),
+    a workflow with nowhere to put the job's values. A server that went away, a timeout, an
+    out-of-memory or an interrupted prompt may go another way next time."""
+    if isinstance(exc, PromptRejected | WorkflowError):
+        return True
+    if isinstance(exc, ExecutionFailed):
+        return str(exc.details.get("exception_type") or "") in _INPUT_EXCEPTIONS
+    return False
+
+
+def run_job(
+    client: ComfyClient,
+    graph: dict,
+    job: Job,
+    jid: str,
+    dest: Callable[[list[tuple[str, dict]]], list[Path]],
+    timeout: float,
+    client_id: str,
+    poll: float = 0.5,
+    on_queued: Callable[[str], None] | None = None,
+    digest: str | None = None,
+    on_status: Callable[[str], None] | None = None,
+    earlier_prompt: str | None = None,
+) -> JobResult:
+    """Upload the job's mesh, queue the patched workflow, wait, and download every ExportGLB's GLB
+    to the paths ``dest(node_files)`` returns.
+
+    ``digest`` is the mesh file's SHA-256 when the caller has it already. ``earlier_prompt`` is
+    the id of this job's prompt from an earlier run on this server: when the server still has it
+    (finished, running or queued) that prompt is followed instead of queueing the job again.
+    ``on_status`` gets progress lines: the running node and its step, from ComfyUI's websocket.
+
+    Raises:
+        ComfyError: its subclasses say what went wrong (see :func:`is_permanent`).
+        WorkflowError: the workflow has nowhere to put the job's values.
+    """
+    patched = patch_workflow(graph, "mesh.glb", job.prompt, job.seed, job.negative, jid)
+    # ComfyUI keeps one websocket per client id: each job gets its own, or two jobs in flight on
+    # one server would take each other's progress messages.
+    client_id = f"{client_id}-{uuid.uuid4().hex[:12]}"
+    feed = ProgressFeed.open(client.url, client_id, patched, on_status) if on_status else None
+    try:
+        prompt_id = _earlier(client, earlier_prompt)
+        picked_up = prompt_id is not None
+        if prompt_id is None:
+            digest = digest or file_digest(job.mesh, whole=True)
+            name = client.upload_file(
+                job.mesh, subfolder=UPLOAD_SUBFOLDER, name=upload_name(job.mesh, digest)
+            )
+            patched = patch_workflow(graph, name, job.prompt, job.seed, job.negative, jid)
+            prompt_id = client.queue(patched, client_id)
+        if on_queued:
+            on_queued(prompt_id)
+        if feed:
+            feed.follow(prompt_id)
+        try:
+            # With the websocket's node and step lines, the timer lines of wait() are noise.
+            every = math.inf if feed else 30.0
+            entry = client.wait(
+                prompt_id, timeout=timeout, poll=poll, on_status=on_status, status_every=every
+            )
+        except (PromptTimeout, KeyboardInterrupt):
+            client.cancel(prompt_id)  # do not leave it running on the server
+            raise
+    finally:
+        if feed:
+            feed.close()
+    node_files = output_files(entry, export_nodes(patched), key="3d")
+    if not node_files:
+        raise ComfyError(f"prompt {prompt_id} finished but no {EXPORT_GLB} node reported a GLB")
+    paths = dest(node_files)
+    for (_, item), path in zip(node_files, paths, strict=True):
+        client.download(item["filename"], item.get("subfolder", ""), item.get("type", "output"), path)
+    return JobResult(prompt_id, paths, picked_up)
+
+
+def _earlier(client: ComfyClient, prompt_id: str | None) -> str | None:
+    """``prompt_id`` when the server still has it: finished well, running or waiting to run."""
+    if not prompt_id:
+        return None
+    entry = client.history(prompt_id)
+    if entry is not None:
+        status = (entry.get("status") or {}).get("status_str")
+        return prompt_id if status == "success" else None
+    return prompt_id if client.in_queue(prompt_id) else None

@@ -1,0 +1,86 @@
+"""``python -m flashtex texture MESH PROMPT -o OUT.glb``: one mesh through a running ComfyUI."""
+
+from __future__ import annotations
+
+import os
+import time
+import uuid
+from pathlib import Path
+
+from ..mesh_header import MESH_EXTENSIONS
+from ..paths import file_digest
+from .http import DEFAULT_URL, ComfyClient
+from .jobs import Job
+from .model_files import check_workflow, format_problems
+from .names import job_id
+from .report import Log, stderr_line
+from .single_job import run_job
+from .workflow import DEFAULT_WORKFLOW, LOAD_MESH, WorkflowError, load_workflow, patch_workflow
+
+
+def run_texture(
+    mesh: str | os.PathLike,
+    prompt: str,
+    output: str | os.PathLike,
+    server: str = DEFAULT_URL,
+    workflow: str | os.PathLike | None = None,
+    seed: int | None = None,
+    negative: str = "",
+    timeout: float = 3600.0,
+    log: Log = stderr_line,
+) -> Path:
+    """Texture one mesh through a running ComfyUI and write its GLB to ``output``.
+
+    The workflow (default: the bundled ``workflows/api/flashtex_relightable.json``) is checked
+    against the server's ``/object_info`` first: every missing model file is reported at once
+    with the server's own folder for it and where it is published. While it runs, the running
+    node and its step are logged.
+
+    Raises:
+        WorkflowError, ValueError: bad workflow or mesh; ComfyError: the server's refusal or error.
+    """
+    t0 = time.monotonic()
+    if workflow is None:
+        if not DEFAULT_WORKFLOW.is_file():
+            raise WorkflowError(
+                f"the bundled workflow {DEFAULT_WORKFLOW} is missing; pass --workflow with an API-format "
+                "workflow (ComfyUI: Workflow > Export (API))"
+            )
+        workflow = DEFAULT_WORKFLOW
+    graph = load_workflow(workflow)
+    mesh = Path(mesh).expanduser().resolve()
+    if not mesh.is_file():
+        raise ValueError(f"mesh {mesh} not found")
+    if not mesh.name.lower().endswith(MESH_EXTENSIONS):
+        raise ValueError(f"{mesh.name} is not a {'/'.join(e[1:] for e in MESH_EXTENSIONS)} file")
+    job = Job(mesh, prompt.strip(), seed, negative.strip(), 0, str(mesh))
+    patch_workflow(graph, "mesh.glb", job.prompt, job.seed, job.negative, "0" * 16)  # fail before uploading
+    client = ComfyClient(server)
+    problems = check_workflow(graph, client.object_info(), skip={(LOAD_MESH, "mesh_file")})
+    if problems:
+        raise WorkflowError(format_problems(problems, client.url, client.folder_paths()))
+    digest = file_digest(mesh, whole=True)
+    jid = job_id(digest, job.prompt, job.seed, job.negative, graph)
+    output = Path(output)
+
+    def dest(node_files):
+        extra = [
+            output.with_name(f"{output.stem}_{node_id}{output.suffix or '.glb'}") for node_id, _ in node_files
+        ]
+        return [output, *extra[1:]]
+
+    log(f"texturing {job.label} on {client.url} (job {jid})")
+    result = run_job(
+        client,
+        graph,
+        job,
+        jid,
+        dest,
+        timeout,
+        uuid.uuid4().hex,
+        on_queued=lambda pid: log(f"  queued as {pid}; waiting"),
+        digest=digest,
+        on_status=lambda line: log(f"  {line}"),
+    )
+    log(f"done -> {', '.join(map(str, result.files))} ({time.monotonic() - t0:.0f} s)")
+    return result.files[0]
