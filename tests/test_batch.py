@@ -238,7 +238,9 @@ def test_texture_reports_missing_model_files_before_queueing(servers, files, tmp
     )
     err = capsys.readouterr().err
     assert rc == 2, err
-    assert "v1-5-pruned-emaonly.safetensors" in err and "models/checkpoints" in err
+    assert "v1-5-pruned-emaonly.safetensors" in err
+    # The server's own folder (GET /internal/folder_paths), not a generic ComfyUI/models/...
+    assert f"put it in {a.base / 'models' / 'checkpoints'}/" in err, err
     assert "stable-diffusion-v1-5/stable-diffusion-v1-5" in err
     assert (
         "lightcontrolnet.safetensors" in err

@@ -45,13 +45,32 @@ def test_registry_fields():
 def test_library_imports_without_comfyui():
     code = (
         "import sys, importlib, pkgutil, flashtex\n"
-        "mods = [m.name for m in pkgutil.iter_modules(flashtex.__path__) if m.name != '__main__']\n"
-        "for m in mods: importlib.import_module('flashtex.' + m)\n"
+        "mods = [m.name for m in pkgutil.walk_packages(flashtex.__path__, 'flashtex.')]\n"
+        "for m in mods: importlib.import_module(m) if not m.endswith('__main__') else None\n"
         "comfy = ('comfy', 'comfy_api', 'folder_paths', 'server')\n"
         "bad = [m for m in sys.modules if m.split('.')[0] in comfy]\n"
         "assert not bad, bad\n"
     )
     subprocess.run([sys.executable, "-c", code], cwd=REPO, check=True)
+
+
+def test_the_client_needs_neither_torch_nor_ray():
+    """``flashtex.client`` runs on a machine with only Python: torch and Ray load only for the
+    library or ``--ray``."""
+    code = (
+        "import sys, importlib, pkgutil, flashtex.client\n"
+        "for m in pkgutil.walk_packages(flashtex.client.__path__, 'flashtex.client.'):\n"
+        "    importlib.import_module(m.name)\n"
+        "heavy = sorted({m.split('.')[0] for m in sys.modules} & {'torch', 'numpy', 'ray', 'trimesh'})\n"
+        "assert not heavy, heavy\n"
+    )
+    subprocess.run([sys.executable, "-c", code], cwd=REPO, check=True)
+
+
+def test_ray_is_an_optional_extra():
+    extras = pyproject()["project"]["optional-dependencies"]
+    assert any(r.startswith("ray") for r in extras["ray"])
+    assert not any(r.startswith("ray") for r in pyproject()["project"]["dependencies"])
 
 
 def test_readme_commands_are_what_ci_runs():

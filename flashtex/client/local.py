@@ -86,7 +86,8 @@ def _earlier_first(pool: list[_Server], task: Task) -> _Server | None:
     if task.earlier is None:
         return None
     url = ComfyClient(task.earlier[0]).url
-    return next((s for s in pool if s.url == url and not s.unusable), None)
+    now = time.monotonic()
+    return next((s for s in pool if s.url == url and not s.unusable and s.down_until <= now), None)
 
 
 def run_local(batch: Batch, urls: list[str], timeout: float, max_in_flight: int, poll: float) -> None:

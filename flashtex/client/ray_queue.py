@@ -20,6 +20,7 @@ module level.
 from __future__ import annotations
 
 import os
+import sys
 import tempfile
 import time
 import uuid
@@ -116,7 +117,7 @@ class ComfyWorker:
                     timeout,
                     self.client_id,
                     digest=digest,
-                    on_status=lambda line: print(f"{label}: {line}", flush=True),
+                    on_status=lambda line: _say(f"{label}: {line}"),
                 )
             except Exception as exc:  # noqa: BLE001 - sorted below: permanent, server lost, retryable
                 if is_permanent(exc):
@@ -124,7 +125,7 @@ class ComfyWorker:
                 if self.server is not None and not self.server.alive():
                     # The server died: end this actor so Ray restarts it (a fresh server) and
                     # runs the job again there.
-                    print(f"{label}: ComfyUI at {self.client.url} died; restarting this worker", flush=True)
+                    _say(f"{label}: ComfyUI at {self.client.url} died; restarting this worker")
                     os._exit(1)
                 message = str(exc) if isinstance(exc, ComfyError | ValueError | OSError) else repr(exc)
                 raise RetryableJobError(message) from None
@@ -134,6 +135,11 @@ class ComfyWorker:
     def stop(self) -> None:
         if self.server is not None:
             self.server.stop()
+
+
+def _say(line: str) -> None:
+    """A worker's line: Ray forwards its stderr to the driver's, after the driver's own lines."""
+    print(line, file=sys.stderr, flush=True)
 
 
 def _node_ip() -> str:
@@ -185,6 +191,8 @@ def run_ray_batch(
         raise ValueError("--retries must be >= 0, --timeout > 0 and --workers >= 1")
     batch = Batch(jobs_path, workflow_path, out_dir, retries, log)
     started_here = not ray.is_initialized()
+    # Each worker's progress lines as they come, not folded into "[repeated 5x across cluster]".
+    os.environ.setdefault("RAY_DEDUP_LOGS", "0")
     if started_here:
         # Workers import the pack from where the driver has it, whether installed or a checkout.
         path = os.pathsep.join(p for p in (str(PACK_ROOT), os.environ.get("PYTHONPATH")) if p)
@@ -244,13 +252,16 @@ def _dispatch(ray, batch: Batch, actors: list, timeout: float, shared_out: str |
                 "line": job.line,
             }
             batch.started(task, f"ray worker {k}")
-            ref = (
-                actors[k]
-                .run.options(retry_exceptions=retry_on)
-                .remote(
-                    batch.graph, fields, job.mesh.read_bytes(), task.jid, task.digest, timeout, shared_out
+            try:
+                mesh = job.mesh.read_bytes()
+            except OSError as exc:  # moved or removed since the batch began
+                batch.failed(
+                    task, None, f"mesh {job.mesh} cannot be read: {exc.strerror or exc}", retry=False
                 )
-            )
+                free.append(k)
+                continue
+            run = actors[k].run.options(retry_exceptions=retry_on)
+            ref = run.remote(batch.graph, fields, mesh, task.jid, task.digest, timeout, shared_out)
             running[ref] = (task, k)
         ready, _ = ray.wait(list(running), num_returns=1)
         task, k = running.pop(ready[0])

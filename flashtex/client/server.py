@@ -6,6 +6,7 @@ Used by the Ray workers (each starts its own server), the node-reference and wor
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import socket
@@ -38,6 +39,15 @@ def _parent_death_signal() -> None:
         ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
     except (OSError, AttributeError):  # not Linux: the server outlives a killed parent
         pass
+
+
+def pack_installed(comfy_dir: Path) -> bool:
+    """Whether ``comfy_dir/custom_nodes`` has this pack (as a folder or a link to it)."""
+    nodes = Path(comfy_dir) / "custom_nodes"
+    try:
+        return any(p.resolve() == PACK_ROOT for p in nodes.iterdir())
+    except OSError:
+        return False
 
 
 def find_comfyui(explicit: str | os.PathLike | None = None) -> Path:
@@ -111,7 +121,22 @@ class ComfyProcess:
         cmd += ["--disable-auto-launch", *self.args]
         if self.base is not None:
             cmd += ["--base-directory", str(self.base)]
+        elif not pack_installed(self.comfy_dir):
+            cmd += ["--extra-model-paths-config", str(self._pack_config())]
         return cmd
+
+    def _pack_config(self) -> Path:
+        """An extra_model_paths.yaml that adds a custom_nodes folder holding only this pack, for a
+        ComfyUI it is not installed in (the server keeps its own models, input and output)."""
+        folder = self.log_path.parent / f"pack-{self.port}"
+        nodes = folder / "custom_nodes"
+        nodes.mkdir(parents=True, exist_ok=True)
+        link = nodes / PACK_LINK_NAME
+        if not link.exists():
+            link.symlink_to(PACK_ROOT, target_is_directory=True)
+        config = folder / "extra_model_paths.yaml"
+        config.write_text(f"flashtex_pack:\n  custom_nodes: {json.dumps(str(nodes))}\n", encoding="utf-8")
+        return config
 
     def start(self, timeout_s: float = 180.0) -> None:
         """Start it and wait until it answers ``/object_info`` (custom nodes loaded).

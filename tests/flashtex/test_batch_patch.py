@@ -332,3 +332,25 @@ def test_cli_seed_stays_within_the_nodes_range():
     for bad in ("-1", str(MAX_SEED + 1)):
         with pytest.raises(argparse.ArgumentTypeError, match="0..2147483647"):
             _seed(bad)
+
+
+def test_queue_ray_without_ray_says_how_to_install_it(tmp_path, monkeypatch, capsys):
+    import sys
+
+    from flashtex.cli import main
+
+    (tmp_path / "m.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    (tmp_path / "jobs.csv").write_text("mesh,prompt\nm.obj,x\n")
+    (tmp_path / "wf.json").write_text(json.dumps(graph()))
+    monkeypatch.setitem(sys.modules, "ray", None)  # what `import ray` does where it is not installed
+    rc = main(["queue", str(tmp_path / "jobs.csv"), "--workflow", str(tmp_path / "wf.json"),
+               "--out", str(tmp_path / "out"), "--ray"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert rc == 2 and "pip install 'flashtex[ray]'" in err, err
+
+
+def test_ray_options_need_ray(tmp_path, capsys):
+    from flashtex.cli import main
+
+    rc = main(["queue", "jobs.csv", "--workflow", "wf.json", "--out", str(tmp_path), "--workers", "2"])
+    assert rc == 2 and "--workers is an option of --ray" in capsys.readouterr().err
