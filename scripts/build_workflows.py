@@ -20,13 +20,10 @@ from collections import defaultdict
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path[:0] = [str(REPO / "tests")]  # workflow_check: the frontend's reading of /object_info
-
 sys.path.insert(0, str(REPO))
 
-from workflow_check import extra_sockets, node_inputs, output_types, widget_slots  # noqa: E402
-
 from flashtex.client.model_files import MODEL_FILES  # noqa: E402
+from flashtex.client.node_defs import extra_sockets, node_inputs, output_types, widget_slots  # noqa: E402
 from flashtex.client.server import object_info_of  # noqa: E402
 
 POSITIVE = "a hand-painted wooden treasure chest with iron fittings, highly detailed"

@@ -19,11 +19,14 @@ module level.
 
 from __future__ import annotations
 
+import contextlib
 import os
-import sys
+import signal
 import tempfile
+import threading
 import time
 import uuid
+from collections.abc import Iterator
 from pathlib import Path
 
 from .batch import Batch, Task
@@ -42,6 +45,9 @@ INSTALL_HINT = (
 
 def import_ray():
     """The ``ray`` module; RuntimeError with the install command when it is missing."""
+    # Each worker's progress lines as they come, not folded into "[repeated 5x across cluster]"
+    # (read when ray is imported).
+    os.environ.setdefault("RAY_DEDUP_LOGS", "0")
     try:
         import ray
     except ImportError as exc:
@@ -139,7 +145,7 @@ class ComfyWorker:
 
 def _say(line: str) -> None:
     """A worker's line: Ray forwards its stderr to the driver's, after the driver's own lines."""
-    print(line, file=sys.stderr, flush=True)
+    stderr_line(line)
 
 
 def _node_ip() -> str:
@@ -191,8 +197,6 @@ def run_ray_batch(
         raise ValueError("--retries must be >= 0, --timeout > 0 and --workers >= 1")
     batch = Batch(jobs_path, workflow_path, out_dir, retries, log)
     started_here = not ray.is_initialized()
-    # Each worker's progress lines as they come, not folded into "[repeated 5x across cluster]".
-    os.environ.setdefault("RAY_DEDUP_LOGS", "0")
     if started_here:
         # Workers import the pack from where the driver has it, whether installed or a checkout.
         path = os.pathsep.join(p for p in (str(PACK_ROOT), os.environ.get("PYTHONPATH")) if p)
@@ -236,6 +240,27 @@ def _start_workers(ray, batch: Batch, workers, comfyui, cpu, retries, urls, star
 
 def _dispatch(ray, batch: Batch, actors: list, timeout: float, shared_out: str | None) -> None:
     """Give each free actor the next job until every job has an outcome."""
+    with _sigint_flag() as interrupted:
+        _dispatch_until_done(ray, batch, actors, timeout, shared_out, interrupted)
+
+
+@contextlib.contextmanager
+def _sigint_flag() -> Iterator[threading.Event]:
+    """An event Ctrl-C sets, for the dispatch loop to raise KeyboardInterrupt itself: raised by
+    Python's own handler it can land inside Ray's calls, which do not always let it through."""
+    event = threading.Event()
+    try:
+        old = signal.signal(signal.SIGINT, lambda *_: event.set())
+    except ValueError:  # not the main thread: Ctrl-C is the caller's to handle
+        yield event
+        return
+    try:
+        yield event
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+def _dispatch_until_done(ray, batch: Batch, actors: list, timeout: float, shared_out, interrupted) -> None:
     todo = list(batch.todo)
     free = list(range(len(actors)))
     running: dict = {}  # object ref -> (task, actor index)
@@ -263,7 +288,11 @@ def _dispatch(ray, batch: Batch, actors: list, timeout: float, shared_out: str |
             run = actors[k].run.options(retry_exceptions=retry_on)
             ref = run.remote(batch.graph, fields, mesh, task.jid, task.digest, timeout, shared_out)
             running[ref] = (task, k)
-        ready, _ = ray.wait(list(running), num_returns=1)
+        ready, _ = ray.wait(list(running), num_returns=1, timeout=0.5)
+        if interrupted.is_set():
+            raise KeyboardInterrupt
+        if not ready:
+            continue
         task, k = running.pop(ready[0])
         free.append(k)
         try:

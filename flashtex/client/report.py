@@ -3,13 +3,20 @@
 from __future__ import annotations
 
 import sys
+import threading
 from collections.abc import Callable
 
 Log = Callable[[str], None]
 
 
+_WRITE = threading.Lock()
+
+
 def stderr_line(line: str) -> None:
-    print(line, file=sys.stderr, flush=True)
+    """One whole line to stderr: jobs in threads never interleave inside each other's lines."""
+    with _WRITE:
+        sys.stderr.write(line + "\n")
+        sys.stderr.flush()
 
 
 class BatchProgress:
@@ -31,7 +38,8 @@ class BatchProgress:
 
     def line(self, text: str) -> None:
         if self._bar is not None:
-            self._bar.write(text, file=sys.stderr)
+            with _WRITE:
+                self._bar.write(text, file=sys.stderr)
         else:
             self._log(text)
 
