@@ -189,7 +189,13 @@ def run(settings: Settings, back_project) -> list[dict]:
             references,
             refs_cams,
             light,
-            OptimizeConfig(iterations=settings.iterations, resolution=R),
+            OptimizeConfig(
+                iterations=settings.iterations,
+                resolution=R,
+                lambda_metallic_binary=settings.priors[0],
+                lambda_roughness_smooth=settings.priors[1],
+                lambda_bump=settings.priors[2],
+            ),
             warmup=settings.iterations,
         )
         ours_maps = bake_field(loaded, result.field, settings.texture)
