@@ -33,6 +33,7 @@ from .batch import Batch, Task
 from .http import ComfyClient, ComfyError
 from .jobs import Job
 from .model_files import check_workflow, format_problems
+from .names import output_names
 from .report import Log, stderr_line
 from .server import PACK_ROOT, ComfyProcess
 from .single_job import JobResult, is_permanent, run_job
@@ -53,6 +54,10 @@ def import_ray():
     except ImportError as exc:
         raise RuntimeError(INSTALL_HINT) from exc
     return ray
+
+
+# How often Ray restarts one worker (a fresh ComfyUI each time) before it is given up.
+MAX_RESTARTS = 5
 
 
 class RetryableJobError(RuntimeError):
@@ -109,8 +114,6 @@ class ComfyWorker:
             folder = Path(out) if out else Path(tmp) / "out"
 
             def dest(node_files):
-                from .names import output_names
-
                 return [folder / n for n in output_names(Path(job["mesh"]), jid, [n for n, _ in node_files])]
 
             try:
@@ -138,10 +141,6 @@ class ComfyWorker:
             files = [(p.name, None if out else p.read_bytes()) for p in result.files]
         return {"prompt_id": result.prompt_id, "files": files, "error": None, "worker": self.info()}
 
-    def stop(self) -> None:
-        if self.server is not None:
-            self.server.stop()
-
 
 def _say(line: str) -> None:
     """A worker's line: Ray forwards its stderr to the driver's, after the driver's own lines."""
@@ -157,13 +156,14 @@ def _node_ip() -> str:
         return "?"
 
 
-def worker_class(ray, num_gpus: float, num_cpus: float, restarts: int):
-    """:class:`ComfyWorker` as a Ray actor class with its resources and fault settings."""
+def worker_class(ray, num_gpus: float, num_cpus: float, retries: int):
+    """:class:`ComfyWorker` as a Ray actor class with its resources and fault settings: a job is
+    run again ``retries`` times, a worker restarted up to :data:`MAX_RESTARTS` times in a run."""
     return ray.remote(
         num_gpus=num_gpus,
         num_cpus=num_cpus,
-        max_restarts=restarts,
-        max_task_retries=restarts,
+        max_restarts=MAX_RESTARTS,
+        max_task_retries=retries,
     )(ComfyWorker)
 
 
@@ -186,8 +186,9 @@ def run_ray_batch(
 
     ``address`` as ``ray.init`` takes it (None: a local cluster of this machine). ``workers``
     actors (default: one per GPU of the cluster, or one per CPU when it has none); with ``urls``
-    one actor per URL, attached to that running server. ``retries`` bounds Ray's restarts of an
-    actor and its retries of a job.
+    one actor per URL, attached to that running server. ``retries`` bounds Ray's retries of a
+    job; a worker is restarted up to :data:`MAX_RESTARTS` times, then given up (its jobs go to
+    the others; with none left the rest fail).
 
     Returns:
         The :class:`~flashtex.client.manifest.BatchSummary`.
@@ -265,6 +266,7 @@ def _dispatch_until_done(ray, batch: Batch, actors: list, timeout: float, shared
     free = list(range(len(actors)))
     running: dict = {}  # object ref -> (task, actor index)
     retry_on = (RetryableJobError,)
+    dead: set[int] = set()
     while todo or running:
         while todo and free:
             task, k = todo.pop(0), free.pop(0)
@@ -294,12 +296,21 @@ def _dispatch_until_done(ray, batch: Batch, actors: list, timeout: float, shared
         if not ready:
             continue
         task, k = running.pop(ready[0])
-        free.append(k)
         try:
             reply = ray.get(ready[0])
         except Exception as exc:  # noqa: BLE001 - Ray's retries are spent: the job failed
             batch.failed(task, f"ray worker {k}", _ray_message(exc), retry=False)
+            if isinstance(exc, ray.exceptions.ActorDiedError):  # its restarts are spent too
+                batch.line(f"ray: worker {k} is gone for good ({len(actors) - len(dead) - 1} left)")
+                dead.add(k)
+                if len(dead) == len(actors):
+                    for left in todo:
+                        batch.failed(left, None, "every Ray worker is gone (see above)", retry=False)
+                    return
+                continue
+            free.append(k)
             continue
+        free.append(k)
         _finish(batch, task, k, reply)
 
 
