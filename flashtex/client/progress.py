@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import base64
 import json
+import math
 import os
 import socket
 import struct
@@ -133,7 +134,7 @@ class ProgressFeed:
         self._prompt: str | None = None
         self._early: list[dict] = []
         self._node: str | None = None
-        self._last = 0.0
+        self._last = -math.inf  # when the last step line went out: the first step of a node always does
         self._lock = threading.Lock()
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
@@ -181,7 +182,7 @@ class ProgressFeed:
             return
         kind, node = message.get("type"), data.get("node")
         if kind == "executing" and node is not None and node != self._node:
-            self._node = str(node)
+            self._node, self._last = str(node), -math.inf
             self._on_line(f"node {node_name(self._graph, node)}")
         elif kind == "progress" and node is not None:
             now = time.monotonic()

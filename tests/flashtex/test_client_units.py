@@ -1,0 +1,80 @@
+"""Small parts of flashtex.client without a server: which failures are retried, where ComfyUI is
+found, and how progress messages become lines."""
+
+from __future__ import annotations
+
+import pytest
+
+from flashtex.client import server
+from flashtex.client.http import ExecutionFailed, PromptRejected, PromptTimeout, ServerUnreachable
+from flashtex.client.progress import ProgressFeed, node_name
+from flashtex.client.single_job import is_permanent
+from flashtex.client.workflow import WorkflowError
+
+
+def test_only_failures_the_same_input_repeats_are_permanent():
+    assert is_permanent(PromptRejected(None, {"1": {"errors": [{"message": "bad"}]}}))
+    assert is_permanent(WorkflowError("nowhere to put the prompt"))
+    assert is_permanent(ExecutionFailed("p", {"exception_type": "ValueError", "exception_message": "junk"}))
+    # A node's runtime failure, out of memory, an interrupt, a lost server or a timeout may pass.
+    for details in ({"exception_type": "RuntimeError"}, {"exception_type": "OutOfMemoryError"}, {}):
+        assert not is_permanent(ExecutionFailed("p", details))
+    assert not is_permanent(ServerUnreachable("http://127.0.0.1:1", "refused"))
+    assert not is_permanent(PromptTimeout("slow"))
+
+
+def test_comfyui_is_found_explicitly_then_by_env_then_from_the_pack(tmp_path, monkeypatch):
+    mine, env = tmp_path / "mine", tmp_path / "env"
+    for d in (mine, env):
+        d.mkdir()
+        (d / "main.py").write_text("")
+    monkeypatch.setenv("FLASHTEX_COMFYUI", str(env))
+    assert server.find_comfyui(mine) == mine.resolve()
+    assert server.find_comfyui() == env.resolve()
+    with pytest.raises(FileNotFoundError, match="pass its folder"):
+        server.find_comfyui(tmp_path / "not-comfyui")  # an explicit folder is not second-guessed
+
+
+def test_a_comfyui_without_the_pack_gets_it_through_an_extra_paths_file(tmp_path):
+    comfy = tmp_path / "ComfyUI"
+    (comfy / "custom_nodes").mkdir(parents=True)
+    (comfy / "main.py").write_text("")
+    process = server.ComfyProcess(comfy)
+    assert not server.pack_installed(comfy)
+    command = process.command()
+    config = command[command.index("--extra-model-paths-config") + 1]
+    text = open(config).read()
+    assert text.startswith("flashtex_pack:\n  custom_nodes: ")
+    link = (tmp_path / config).parent / "custom_nodes" / server.PACK_LINK_NAME
+    assert link.resolve() == server.PACK_ROOT
+    (comfy / "custom_nodes" / "flashtex").symlink_to(server.PACK_ROOT)
+    assert server.pack_installed(comfy) and "--extra-model-paths-config" not in process.command()
+
+
+class _Silent:
+    def recv(self):
+        return None
+
+    def close(self):
+        pass
+
+
+def test_progress_lines_name_the_node_and_step_and_are_throttled():
+    graph = {"7": {"class_type": "FlashTexSDSOptimize", "_meta": {"title": "Stage 2"}}}
+    assert node_name(graph, "7") == '7 FlashTexSDSOptimize "Stage 2"'
+    lines: list[str] = []
+    feed = ProgressFeed(_Silent(), graph, lines.append, every=3600.0)
+    feed.follow("p1")
+    for message in (
+        {"type": "executing", "data": {"node": "7", "prompt_id": "p1"}},
+        {"type": "progress", "data": {"node": "7", "prompt_id": "p1", "value": 1, "max": 400}},
+        {"type": "progress", "data": {"node": "7", "prompt_id": "p1", "value": 2, "max": 400}},
+        {"type": "progress", "data": {"node": "7", "prompt_id": "other", "value": 3, "max": 400}},
+        {"type": "progress", "data": {"node": "7", "prompt_id": "p1", "value": 400, "max": 400}},
+    ):
+        feed._handle(message)
+    assert lines == [
+        'node 7 FlashTexSDSOptimize "Stage 2"',
+        'node 7 FlashTexSDSOptimize "Stage 2": step 1/400',
+        'node 7 FlashTexSDSOptimize "Stage 2": step 400/400',
+    ]
