@@ -450,6 +450,38 @@ def table(figures: dict, device: torch.device) -> str:
     return "\n".join(lines)
 
 
+def copy_comfyui_files(dest: Path) -> list[str]:
+    """Copy the ComfyUI source files this check imports (an in-process SD1.5 run: the sampler,
+    ControlNet, TAESD and the pack's guidance adapter) into ``dest``, for the GPU machine that
+    has no ComfyUI (``scripts/gpu_bundle.sh``). Returns their paths relative to ComfyUI."""
+    import shutil
+
+    import sd_test_models
+
+    root = os.path.realpath(sd_test_models.comfy_importable())
+    import comfy.controlnet  # noqa: F401
+    import comfy.sample  # noqa: F401
+    import comfy.samplers  # noqa: F401
+    import comfy.sd  # noqa: F401
+    import comfy.taesd.taesd  # noqa: F401
+    from comfy_inproc import guidance_module
+
+    guidance_module()
+    files = set()
+    for module in list(sys.modules.values()):
+        path = getattr(module, "__file__", None)
+        if path and os.path.realpath(path).startswith(root + os.sep):
+            files.add(os.path.relpath(os.path.realpath(path), root))
+    # Config files read at load time (model detection, the SD1 CLIP config a checkpoint loader reads).
+    for extra in ("comfy/sd1_clip_config.json",):
+        if os.path.exists(os.path.join(root, extra)):
+            files.add(extra)
+    for rel in sorted(files):
+        os.makedirs(os.path.dirname(os.path.join(dest, rel)), exist_ok=True)
+        shutil.copy2(os.path.join(root, rel), os.path.join(dest, rel))
+    return sorted(files)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument(
@@ -460,7 +492,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--parts", default="abc", help="which parts to run (default: abc)")
     parser.add_argument("--out", help="JSON file for the figures")
+    parser.add_argument("--copy-comfyui", metavar="DEST", help=argparse.SUPPRESS)  # scripts/gpu_bundle.sh
     args = parser.parse_args(argv)
+    if args.copy_comfyui:
+        files = copy_comfyui_files(Path(args.copy_comfyui))
+        size = sum(os.path.getsize(os.path.join(args.copy_comfyui, f)) for f in files)
+        print(f"[gpu_bundle] {len(files)} ComfyUI files, {size / 2**20:.1f} MiB")
+        return 0
     device = torch.device(args.device)
     if device.type == "cuda" and not torch.cuda.is_available():
         print(

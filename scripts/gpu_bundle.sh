@@ -33,40 +33,7 @@ echo "[gpu_bundle] wheels for CPython 3.12, manylinux x86_64"
     -d "$OUT/whl" $WHEELS 2>&1 | { grep -v "is ignored: it is neither" || true; }
 
 echo "[gpu_bundle] the ComfyUI files an in-process SD1.5 run imports"
-.venv/bin/python - "$OUT/comfyui" <<'PY'
-import os
-import shutil
-import sys
-
-sys.path[:0] = [os.getcwd(), os.path.join(os.getcwd(), "tests")]
-import sd_test_models  # noqa: E402
-
-root = os.path.realpath(sd_test_models.comfy_importable())
-import comfy.controlnet  # noqa: E402,F401
-import comfy.sample  # noqa: E402,F401
-import comfy.samplers  # noqa: E402,F401
-import comfy.sd  # noqa: E402,F401
-import comfy.taesd.taesd  # noqa: E402,F401
-
-import comfy_inproc  # noqa: E402
-
-comfy_inproc.guidance_module()
-files = set()
-for module in list(sys.modules.values()):
-    path = getattr(module, "__file__", None)
-    if path and os.path.realpath(path).startswith(root + os.sep):
-        files.add(os.path.relpath(os.path.realpath(path), root))
-# Config files read at load time (model detection, the SD1 CLIP config a checkpoint loader reads).
-for extra in ("comfy/sd1_clip_config.json",):
-    if os.path.exists(os.path.join(root, extra)):
-        files.add(extra)
-dest = sys.argv[1]
-for rel in sorted(files):
-    os.makedirs(os.path.dirname(os.path.join(dest, rel)), exist_ok=True)
-    shutil.copy2(os.path.join(root, rel), os.path.join(dest, rel))
-size = sum(os.path.getsize(os.path.join(dest, f)) for f in files)
-print(f"[gpu_bundle] {len(files)} ComfyUI files, {size / 2**20:.1f} MiB")
-PY
+.venv/bin/python bench/gpu_check.py --copy-comfyui "$OUT/comfyui"
 du -sh "$OUT"/whl "$OUT"/comfyui | sed 's/^/[gpu_bundle] /'
 total=$(du -sm "$OUT" | cut -f1)
 echo "[gpu_bundle] .gpu/ is ${total} MiB (the working tree that travels must stay under 64 MiB)"
