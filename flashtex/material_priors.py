@@ -4,8 +4,10 @@ Under a single environment light, a darker albedo with a little metal and more r
 render like the true dielectric; reconstruction alone drifts into such mixtures (metallic
 0.1-0.25 on a purely dielectric asset, roughness biased up, a speckled bump on a smooth one).
 Each term here is a :class:`flashtex.optimize.LossTerm` to run as kind ``"reg"`` (every step;
-:func:`prior_terms` gives them with their kinds), evaluated on random surface points of the mesh
-(CPU draws from the run's generator):
+:func:`prior_terms` gives them with their kinds). In a run they are evaluated on the step's
+random surface points that the albedo regulariser draws too
+(:func:`flashtex.optimize.surface_neighbours`: one field call for all of them); on their own
+(``loss``) on points they draw from the generator given:
 
 * :class:`MetallicBinaryTerm`: ``w * mean(m (1 - m))``: 0 at m = 0 or 1, largest at 0.5, so
   metallic goes to one end unless the references need a mix (real materials are metal or not).
@@ -23,6 +25,7 @@ from __future__ import annotations
 import torch
 
 from . import draws
+from .optimize import surface_neighbours
 from .render import RenderMesh
 from .sampling import SurfaceSampler
 
@@ -63,11 +66,14 @@ class MetallicBinaryTerm(_SurfacePoints):
         self.weight = float(weight)
 
     def loss(self, field, generator: torch.Generator) -> torch.Tensor:
-        m = field(self.draw(generator))["metallic"]
+        return self.value(field(self.draw(generator)))
+
+    def value(self, at_p: dict, at_q: dict | None = None) -> torch.Tensor:
+        m = at_p["metallic"]
         return self.weight * (m * (1.0 - m)).mean()
 
     def __call__(self, ctx) -> torch.Tensor | None:
-        return None if self.weight <= 0 else self.loss(ctx.field, ctx.generator)
+        return None if self.weight <= 0 else self.value(*surface_neighbours(ctx, self.sampler))
 
 
 class RoughnessSmoothnessTerm(_SurfacePoints):
@@ -85,10 +91,14 @@ class RoughnessSmoothnessTerm(_SurfacePoints):
         p = self.draw(generator)
         q = p + draws.normal(p.shape, generator, p.device) * self.offset
         a, b = field(torch.cat([p, q]))["roughness"].chunk(2)
-        return self.weight * ((a - b) ** 2).mean()
+        return self.value({"roughness": a}, {"roughness": b})
+
+    def value(self, at_p: dict, at_q: dict) -> torch.Tensor:
+        return self.weight * ((at_p["roughness"] - at_q["roughness"]) ** 2).mean()
 
     def __call__(self, ctx) -> torch.Tensor | None:
-        return None if self.weight <= 0 else self.loss(ctx.field, ctx.generator)
+        # In a run the neighbours are the step's shared ones, at the config's reg_offset.
+        return None if self.weight <= 0 else self.value(*surface_neighbours(ctx, self.sampler))
 
 
 class BumpTerm(_SurfacePoints):
@@ -101,13 +111,16 @@ class BumpTerm(_SurfacePoints):
         self.weight = float(weight)
 
     def loss(self, field, generator: torch.Generator) -> torch.Tensor:
-        n = field(self.draw(generator))["normal"]
+        return self.value(field(self.draw(generator)))
+
+    def value(self, at_p: dict, at_q: dict | None = None) -> torch.Tensor:
+        n = at_p["normal"]
         flat = torch.zeros_like(n)
         flat[..., 2] = 1.0
         return self.weight * ((n - flat) ** 2).sum(-1).mean()
 
     def __call__(self, ctx) -> torch.Tensor | None:
-        return None if self.weight <= 0 else self.loss(ctx.field, ctx.generator)
+        return None if self.weight <= 0 else self.value(*surface_neighbours(ctx, self.sampler))
 
 
 def prior_terms(

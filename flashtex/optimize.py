@@ -49,10 +49,12 @@ class OptimizeConfig:
     lambda_recon: float = 1000.0
     ssim_weight: float = 0.2
     lambda_reg: float = 10.0
-    # Material priors (flashtex.material_priors): what one light cannot decide.
-    lambda_metallic_binary: float = 0.0
-    lambda_roughness_smooth: float = 0.0
-    lambda_bump: float = 0.0
+    # Material priors (flashtex.material_priors): what one light cannot decide. Weights chosen
+    # by the Blender benchmark (README "Fidelity against Blender"): on the hard-surface asset
+    # they took a dielectric's metallic from 0.25 to 0.03 and held-out PSNR up by 0.9-1.5 dB.
+    lambda_metallic_binary: float = 10.0
+    lambda_roughness_smooth: float = 100.0
+    lambda_bump: float = 10.0
     reg_offset: float = 0.01
     reg_points: int = 16384
     seed: int = 0
@@ -77,6 +79,29 @@ class StepContext:
     config: OptimizeConfig
     generator: torch.Generator  # the run's CPU generator (flashtex.draws)
     schedule: Schedule | None = None
+    cache: dict = field(default_factory=dict)  # values several terms share within the step
+
+
+def surface_neighbours(ctx: StepContext, sampler: SurfaceSampler) -> tuple[dict, dict]:
+    """The field at this step's random surface points ``p`` and their neighbours ``q = p + delta``.
+
+    ``reg_points`` points drawn on the surface (``sampler``, from the run's generator), ``delta``
+    ~ N(0, ``reg_offset``^2) per axis. Drawn and evaluated once a step, by the first term that
+    asks, and shared by the regularisers: one field call (and its backward) instead of one a
+    term, which on a hash grid costs about as much for 8k points as for 100k.
+
+    Returns:
+        ``(at_p, at_q)``: the field's outputs (:mod:`flashtex.field`), each (reg_points, C).
+    """
+    if "surface_neighbours" not in ctx.cache:
+        cfg = ctx.config
+        p = sampler.points(*sampler.sample(cfg.reg_points, ctx.generator))
+        q = p + draws.normal(p.shape, ctx.generator, p.device) * cfg.reg_offset
+        out = ctx.field(torch.cat([p, q]))
+        n = p.shape[0]
+        at_p, at_q = {k: v[:n] for k, v in out.items()}, {k: v[n:] for k, v in out.items()}
+        ctx.cache["surface_neighbours"] = (at_p, at_q)
+    return ctx.cache["surface_neighbours"]
 
 
 class LossTerm(Protocol):
@@ -227,10 +252,8 @@ class AlbedoSmoothnessTerm:
         cfg = ctx.config
         if cfg.lambda_reg <= 0:
             return None
-        p = self.sampler.points(*self.sampler.sample(cfg.reg_points, ctx.generator))
-        q = p + draws.normal(p.shape, ctx.generator, p.device) * cfg.reg_offset
-        a, b = ctx.field(torch.cat([p, q]))["albedo"].chunk(2)
-        return cfg.lambda_reg * ((a - b) ** 2).sum(-1).mean()
+        at_p, at_q = surface_neighbours(ctx, self.sampler)
+        return cfg.lambda_reg * ((at_p["albedo"] - at_q["albedo"]) ** 2).sum(-1).mean()
 
 
 @dataclass

@@ -106,7 +106,9 @@ class Batch:
         """Where a job's GLBs go (one per ExportGLB output, in ``node_ids`` order)."""
         return [self.out / n for n in output_names(task.job.mesh, task.jid, node_ids)]
 
-    def started(self, task: Task, server: str) -> None:
+    def started(self, task: Task, server: str, prompt_id: str | None = None) -> None:
+        """An attempt begins on ``server``; ``prompt_id`` when it follows an earlier run's prompt
+        (kept, so a run killed again before it is followed can still pick it up)."""
         task.started = task.started or time.monotonic()
         job = task.job
         self.manifest.update(
@@ -118,7 +120,7 @@ class Batch:
             line=job.line,
             status="running",
             server=server,
-            prompt_id=None,
+            prompt_id=prompt_id,
             outputs=[],
             output=None,
             seconds=None,

@@ -136,7 +136,7 @@ def run_local(batch: Batch, urls: list[str], timeout: float, max_in_flight: int,
                 active += 1
                 last[task.jid] = server
                 earlier = task.earlier[1] if earlier_server is not None else None
-                batch.started(task, server.url)
+                batch.started(task, server.url, earlier)
                 threading.Thread(target=worker, args=(task, server, earlier), daemon=True).start()
             if todo and not active:
                 # Nothing running and no server free: all are down (unusable ones never come back).

@@ -69,11 +69,30 @@ def test_a_zero_weight_skips_the_term(ball):
     assert [t.name for t in terms] == ["metallic_binary", "roughness_smooth", "bump"]
     assert set(kinds.values()) == {"reg"}
 
-    class Ctx:
-        field, generator = Constant(0.5), gen()
+    from flashtex.optimize import OptimizeConfig, StepContext
 
-    assert all(t(Ctx) is None for t in terms)
-    assert prior_terms(ball, 1.0, 0.0, 0.0)[0][0](Ctx) is not None
+    ctx = StepContext(0, Constant(0.5), ball, OptimizeConfig(), gen())
+    assert all(t(ctx) is None for t in terms) and not ctx.cache  # nothing drawn or evaluated
+    assert float(prior_terms(ball, 1.0, 0.0, 0.0)[0][0](ctx)) == pytest.approx(0.25)
+
+
+def test_in_a_run_the_regularisers_share_one_field_call(ball):
+    """The albedo smoothness and the three priors read one evaluation of the field a step."""
+    from flashtex.optimize import AlbedoSmoothnessTerm, OptimizeConfig, StepContext
+
+    calls = []
+
+    class Counting(Constant):
+        def forward(self, pts):
+            calls.append(pts.shape[0])
+            return super().forward(pts)
+
+    config = OptimizeConfig(reg_points=512)
+    ctx = StepContext(0, Counting(0.5), ball, config, gen())
+    terms = [AlbedoSmoothnessTerm(ball), *prior_terms(ball, 1.0, 1.0, 1.0)[0]]
+    values = [t(ctx) for t in terms]
+    assert calls == [2 * 512] and all(v is not None for v in values)
+    assert float(values[1]) == pytest.approx(0.25)  # metallic 0.5 everywhere
 
 
 def test_points_must_be_positive(ball):

@@ -50,7 +50,8 @@ def test_reconstruction_only_trains_on_the_device_and_reports_progress(scene, de
     shown = {step: p for step, _, p in seen if p is not None}
     assert sorted(shown) == [5, 10, 12]  # every 5th step and the last
     assert all(p.shape == (32, 32, 3) and p.device.type == "cpu" for p in shown.values())
-    assert all(set(r) == {"recon", "reg"} for r in result.losses)
+    priors = {"metallic_binary", "roughness_smooth", "bump"}  # on by default
+    assert all(set(r) == {"recon", "reg", *priors} for r in result.losses)
     assert next(result.field.parameters()).device.type == device.type
     assert next(given.parameters()).device.type == "cpu"  # the input is left where it was
 
