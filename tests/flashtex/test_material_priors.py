@@ -73,7 +73,7 @@ def test_a_zero_weight_skips_the_term(ball):
 
     ctx = StepContext(0, Constant(0.5), ball, OptimizeConfig(), gen())
     assert all(t(ctx) is None for t in terms) and not ctx.cache  # nothing drawn or evaluated
-    assert float(prior_terms(ball, 1.0, 0.0, 0.0)[0][0](ctx)) == pytest.approx(0.25)
+    assert float(prior_terms(ball, 1.0, 0.0, 0.0)[0][0](ctx).detach()) == pytest.approx(0.25)
 
 
 def test_in_a_run_the_regularisers_share_one_field_call(ball):
@@ -92,7 +92,7 @@ def test_in_a_run_the_regularisers_share_one_field_call(ball):
     terms = [AlbedoSmoothnessTerm(ball), *prior_terms(ball, 1.0, 1.0, 1.0)[0]]
     values = [t(ctx) for t in terms]
     assert calls == [2 * 512] and all(v is not None for v in values)
-    assert float(values[1]) == pytest.approx(0.25)  # metallic 0.5 everywhere
+    assert float(values[1].detach()) == pytest.approx(0.25)  # metallic 0.5 everywhere
 
 
 def test_points_must_be_positive(ball):
