@@ -33,19 +33,35 @@ PRIOR_POINTS = 8192
 SMOOTHNESS_OFFSET = 0.01
 
 
-class _SurfacePoints:
-    """(P, 3) random points on the mesh, drawn from the step's generator on the mesh's device."""
+class _PriorTerm:
+    """A weighted prior on the field at random surface points; subclasses give ``value``.
 
-    def __init__(self, mesh: RenderMesh, points: int) -> None:
+    In a run (``__call__``) it reads the step's shared points; on its own (``loss``) it draws
+    ``points`` (P, 3) points on the mesh from the generator given, on the mesh's device.
+    """
+
+    name: str
+
+    def __init__(self, mesh: RenderMesh, weight: float, points: int = PRIOR_POINTS) -> None:
         if points < 1:
             raise ValueError(f"points must be >= 1. Got {points}")
         self.sampler, self.points = SurfaceSampler(mesh.v_pos, mesh.t_pos_idx), points
+        self.weight = float(weight)
 
     def draw(self, generator: torch.Generator) -> torch.Tensor:
         return self.sampler.points(*self.sampler.sample(self.points, generator))
 
+    def loss(self, field, generator: torch.Generator) -> torch.Tensor:
+        return self.value(field(self.draw(generator)))
 
-class MetallicBinaryTerm(_SurfacePoints):
+    def value(self, at_p: dict, at_q: dict | None = None) -> torch.Tensor:
+        raise NotImplementedError
+
+    def __call__(self, ctx) -> torch.Tensor | None:
+        return None if self.weight <= 0 else self.value(*surface_neighbours(ctx, self.sampler))
+
+
+class MetallicBinaryTerm(_PriorTerm):
     """``weight * mean(m (1 - m))`` over random surface points (None when ``weight`` is 0).
 
     Example:
@@ -61,22 +77,12 @@ class MetallicBinaryTerm(_SurfacePoints):
 
     name = "metallic_binary"
 
-    def __init__(self, mesh: RenderMesh, weight: float, points: int = PRIOR_POINTS) -> None:
-        super().__init__(mesh, points)
-        self.weight = float(weight)
-
-    def loss(self, field, generator: torch.Generator) -> torch.Tensor:
-        return self.value(field(self.draw(generator)))
-
     def value(self, at_p: dict, at_q: dict | None = None) -> torch.Tensor:
         m = at_p["metallic"]
         return self.weight * (m * (1.0 - m)).mean()
 
-    def __call__(self, ctx) -> torch.Tensor | None:
-        return None if self.weight <= 0 else self.value(*surface_neighbours(ctx, self.sampler))
 
-
-class RoughnessSmoothnessTerm(_SurfacePoints):
+class RoughnessSmoothnessTerm(_PriorTerm):
     """``weight * mean |r(p) - r(p + delta)|^2``, delta ~ N(0, ``offset``^2) per axis."""
 
     name = "roughness_smooth"
@@ -84,8 +90,8 @@ class RoughnessSmoothnessTerm(_SurfacePoints):
     def __init__(
         self, mesh: RenderMesh, weight: float, points: int = PRIOR_POINTS, offset: float = SMOOTHNESS_OFFSET
     ) -> None:
-        super().__init__(mesh, points)
-        self.weight, self.offset = float(weight), float(offset)
+        super().__init__(mesh, weight, points)
+        self.offset = float(offset)
 
     def loss(self, field, generator: torch.Generator) -> torch.Tensor:
         p = self.draw(generator)
@@ -93,34 +99,21 @@ class RoughnessSmoothnessTerm(_SurfacePoints):
         a, b = field(torch.cat([p, q]))["roughness"].chunk(2)
         return self.value({"roughness": a}, {"roughness": b})
 
-    def value(self, at_p: dict, at_q: dict) -> torch.Tensor:
+    def value(self, at_p: dict, at_q: dict | None = None) -> torch.Tensor:
+        # In a run the neighbours are the step's shared ones, at the config's reg_offset.
         return self.weight * ((at_p["roughness"] - at_q["roughness"]) ** 2).mean()
 
-    def __call__(self, ctx) -> torch.Tensor | None:
-        # In a run the neighbours are the step's shared ones, at the config's reg_offset.
-        return None if self.weight <= 0 else self.value(*surface_neighbours(ctx, self.sampler))
 
-
-class BumpTerm(_SurfacePoints):
+class BumpTerm(_PriorTerm):
     """``weight * mean |n_ts - (0, 0, 1)|^2`` of the tangent-space normal at random points."""
 
     name = "bump"
-
-    def __init__(self, mesh: RenderMesh, weight: float, points: int = PRIOR_POINTS) -> None:
-        super().__init__(mesh, points)
-        self.weight = float(weight)
-
-    def loss(self, field, generator: torch.Generator) -> torch.Tensor:
-        return self.value(field(self.draw(generator)))
 
     def value(self, at_p: dict, at_q: dict | None = None) -> torch.Tensor:
         n = at_p["normal"]
         flat = torch.zeros_like(n)
         flat[..., 2] = 1.0
         return self.weight * ((n - flat) ** 2).sum(-1).mean()
-
-    def __call__(self, ctx) -> torch.Tensor | None:
-        return None if self.weight <= 0 else self.value(*surface_neighbours(ctx, self.sampler))
 
 
 def prior_terms(
