@@ -67,11 +67,11 @@ def run_job(
         ComfyError: its subclasses say what went wrong (see :func:`is_permanent`).
         WorkflowError: the workflow has nowhere to put the job's values.
     """
-    patched = patch_workflow(graph, "mesh.glb", job.prompt, job.seed, job.negative, jid)
     # ComfyUI keeps one websocket per client id: each job gets its own, or two jobs in flight on
     # one server would take each other's progress messages.
     client_id = f"{client_id}-{uuid.uuid4().hex[:12]}"
-    feed = ProgressFeed.open(client.url, client_id, patched, on_status) if on_status else None
+    # Patching changes input values only: the graph's node ids, types and titles name progress.
+    feed = ProgressFeed.open(client.url, client_id, graph, on_status) if on_status else None
     try:
         prompt_id = _earlier(client, earlier_prompt)
         picked_up = prompt_id is not None
@@ -98,7 +98,7 @@ def run_job(
     finally:
         if feed:
             feed.close()
-    node_files = output_files(entry, export_nodes(patched), key="3d")
+    node_files = output_files(entry, export_nodes(graph), key="3d")
     if not node_files:
         raise ComfyError(f"prompt {prompt_id} finished but no {EXPORT_GLB} node reported a GLB")
     paths = dest(node_files)
