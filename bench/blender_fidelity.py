@@ -39,7 +39,7 @@ from flashtex.environments import load_environment, studio_environment
 from flashtex.envlight import EnvironmentLight
 from flashtex.gltf import write_glb
 from flashtex.hashgrid import HashGridField
-from flashtex.mesh import Mesh, load_mesh, normalize_mesh
+from flashtex.mesh import Mesh, crease_normals, load_mesh, normalize_mesh
 from flashtex.optimize import OptimizeConfig
 from flashtex.procedural import ProceduralField
 from flashtex.samples import vase_mesh
@@ -61,7 +61,8 @@ class Settings:
 
 
 def hard_surface_mesh() -> Mesh:
-    """Boxes and cylinders with sharp edges (a machined part), each part its own vertices."""
+    """Boxes and cylinders with sharp edges (a machined part), each part its own vertices, the
+    normals split at the edges."""
     base = trimesh.creation.box([1.6, 0.5, 1.0])
     post = trimesh.creation.cylinder(0.28, 0.9, sections=24)
     post.apply_transform(trimesh.transformations.rotation_matrix(math.pi / 2, [1, 0, 0]))
@@ -73,7 +74,11 @@ def hard_surface_mesh() -> Mesh:
     offsets = np.cumsum([0] + [len(p.vertices) for p in parts[:-1]])
     f = np.concatenate([p.faces + o for p, o in zip(parts, offsets, strict=True)])
     v, to_world = normalize_mesh(v)
-    return Mesh(v.astype(np.float32), f.astype(np.int64), None, to_world, "hard-surface")
+    # Hard edges in the normals too (a box's corner vertices are shared): split at 30 degrees,
+    # as LoadMesh does for a file without normals. Smooth corner normals would shade the boxes
+    # as blobs, which no hard-surface asset looks like.
+    vmapping, f, v_nrm = crease_normals(v, f, 30.0)
+    return Mesh(v[vmapping].astype(np.float32), f, None, to_world, "hard-surface", v_nrm=v_nrm)
 
 
 def chain_mesh() -> Mesh:
