@@ -156,6 +156,12 @@ def main() -> None:
     ap.add_argument(
         "--priors", default=None, help="--blender: weights 'metallic,roughness,bump' (default: the pack's)"
     )
+    ap.add_argument(
+        "--occlusion",
+        choices=("on", "off"),
+        default="on",
+        help="--blender: shadows in stage 2's reconstruction (the reference-images workflow: on)",
+    )
     args = ap.parse_args()
     if args.blender:
         import blender_fidelity
@@ -164,7 +170,14 @@ def main() -> None:
         defaults = (d.lambda_metallic_binary, d.lambda_roughness_smooth, d.lambda_bump)
         priors = tuple(float(x) for x in args.priors.split(",")) if args.priors else defaults
         settings = blender_fidelity.Settings(
-            args.iterations, args.resolution, args.texture, args.samples, args.held_out, args.only, priors
+            args.iterations,
+            args.resolution,
+            args.texture,
+            args.samples,
+            args.held_out,
+            args.only,
+            priors,
+            args.occlusion == "on",
         )
         blender_fidelity.print_table(blender_fidelity.run(settings, back_project), settings)
         return

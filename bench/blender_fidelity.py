@@ -58,6 +58,7 @@ class Settings:
     held_out: int = 6
     only: str = ""
     priors: tuple[float, float, float] = (0.0, 0.0, 0.0)  # metallic binary, roughness smooth, bump
+    occlusion: bool = True  # shadows in the reconstruction (OptimizeConfig.occlusion)
 
 
 def hard_surface_mesh() -> Mesh:
@@ -200,6 +201,7 @@ def run(settings: Settings, back_project) -> list[dict]:
                 lambda_metallic_binary=settings.priors[0],
                 lambda_roughness_smooth=settings.priors[1],
                 lambda_bump=settings.priors[2],
+                occlusion=settings.occlusion,
             ),
             warmup=settings.iterations,
         )

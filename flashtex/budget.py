@@ -95,6 +95,18 @@ def train_bytes(views: int, resolution: int) -> int:
     return TRAIN_BYTES_PER_PIXEL * views * resolution * resolution
 
 
+def occlusion_bytes(views: int, resolution: int, directions: int = 256, map_size: int = 256) -> int:
+    """Bytes the reconstruction's shadowing adds (:class:`flashtex.occlusion.ViewOcclusion`): its
+    depth maps, the ratio maps of the views (15 floats a pixel) and one chunk of 8192 points
+    against every direction (about 64 bytes a pair).
+
+    Example:
+        >>> occlusion_bytes(4, 512) // 2**20
+        252
+    """
+    return 4 * directions * map_size**2 + 60 * views * resolution**2 + 64 * 8192 * directions
+
+
 def format_bytes(n: float) -> str:
     """``n`` bytes in binary units with 3 significant figures.
 

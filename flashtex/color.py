@@ -28,6 +28,12 @@ def linear_to_srgb_torch(x: torch.Tensor) -> torch.Tensor:
     return torch.where(x <= 0.0031308, 12.92 * x, 1.055 * x.clamp(min=1e-8) ** (1 / 2.4) - 0.055)
 
 
+def srgb_to_linear_torch(x: torch.Tensor) -> torch.Tensor:
+    """:func:`srgb_to_linear` for tensors (input clamped to [0, 1])."""
+    x = x.clamp(0.0, 1.0)
+    return torch.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
+
+
 def linear_to_display(rgb: torch.Tensor, exposure: float = 1.0) -> torch.Tensor:
     """Linear HDR -> display sRGB in [0, 1]: scale by ``exposure``, clamp to [0, 1], sRGB transfer.
 

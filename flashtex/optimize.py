@@ -31,8 +31,9 @@ import torch.nn.functional as F
 from . import draws
 from .cameras import Cameras, orbit_tensors
 from .checks import check_shape
-from .color import linear_to_display
+from .color import linear_to_display, srgb_to_linear_torch
 from .devices import concrete
+from .occlusion import ViewOcclusion
 from .render import RenderMesh, Surface, surface
 from .sampling import SurfaceSampler
 from .shading import perturb_normal, shade
@@ -55,6 +56,10 @@ class OptimizeConfig:
     lambda_metallic_binary: float = 10.0
     lambda_roughness_smooth: float = 100.0
     lambda_bump: float = 10.0
+    # Shadows in the reconstruction's forward model (flashtex.occlusion): for references from a
+    # path tracer or photos, whose shadows would otherwise be painted into the albedo. Off by
+    # default: LightControlNet's images follow its conditioning, which has none.
+    occlusion: bool = False
     reg_offset: float = 0.01
     reg_points: int = 16384
     seed: int = 0
@@ -193,6 +198,9 @@ class ReconstructionTerm:
             device; resized to the render resolution and moved to the mesh's device on first use.
         cameras: the N cameras the references were made from.
         light: the light they were made under, on the mesh's device.
+
+    With ``config.occlusion`` the renders are shadowed by the mesh itself (:meth:`occlusion`),
+    as a path tracer's or a camera's references are.
     """
 
     name = "recon"
@@ -208,6 +216,7 @@ class ReconstructionTerm:
         self.cameras = cameras.to("cpu")
         self.light = light
         self._resized: dict[tuple[int, torch.device], torch.Tensor] = {}
+        self._occlusion: dict[tuple[int, torch.device], ViewOcclusion] = {}
         self.last_render: torch.Tensor | None = None
 
     def target(self, res: int, device: torch.device | str = "cpu") -> torch.Tensor:
@@ -222,12 +231,31 @@ class ReconstructionTerm:
             self._resized[key] = ref.permute(0, 2, 3, 1).contiguous()
         return self._resized[key]
 
+    def occlusion(self, ctx: StepContext) -> ViewOcclusion:
+        """The shadowing ratios at the (unjittered) reference views, made on first use. What the
+        blocked directions see instead of the sky is the references' mean linear radiance."""
+        cfg = ctx.config
+        key = (cfg.resolution, ctx.mesh.device)
+        if key not in self._occlusion:
+            target = self.target(cfg.resolution, ctx.mesh.device)
+            cams = self.cameras.to(ctx.mesh.device)
+            with torch.no_grad():
+                mask = surface(ctx.mesh, cams, cfg.resolution, cfg.resolution, cfg.backend).mask
+                indirect = srgb_to_linear_torch(target[mask]).mean(0)
+            self._occlusion[key] = ViewOcclusion(
+                ctx.mesh, cams, cfg.resolution, self.light, indirect, backend=cfg.backend
+            )
+        return self._occlusion[key]
+
     def __call__(self, ctx: StepContext) -> torch.Tensor:
         cfg = ctx.config
         cams = jittered(self.cameras, cfg.jitter_deg, ctx.generator)
         with torch.no_grad():
             surf = surface(ctx.mesh, cams, cfg.resolution, cfg.resolution, cfg.backend)
-        rgb, _ = render_field(ctx.field, surf, self.light)
+        light = self.light
+        if cfg.occlusion:
+            light = self.occlusion(ctx).light_for(surf.points, surf.mask)
+        rgb, _ = render_field(ctx.field, surf, light)
         image = rgb.new_zeros(*surf.mask.shape, 3)
         image = image.masked_scatter(surf.mask[..., None].expand_as(image), linear_to_display(rgb))
         target = self.target(cfg.resolution, image.device)

@@ -12,7 +12,7 @@ import torch
 from comfy_api.latest import io
 
 from ..flashtex.bake import ensure_uv
-from ..flashtex.budget import train_bytes
+from ..flashtex.budget import occlusion_bytes, train_bytes
 from ..flashtex.optimize import OptimizeConfig, Schedule
 from ..flashtex.preview import to_pil
 from ..flashtex.sds import SDSConfig, view_prompts
@@ -232,6 +232,14 @@ class SDSOptimize(io.ComfyNode):
                     max=1e4,
                     optional=True,
                 ),
+                io.Boolean.Input(
+                    "occlusion",
+                    tooltip="Shadows in the reconstruction: on for references rendered by a path tracer "
+                    "(Blender Cycles) or photographed, so their contact shadows stay out of the albedo; "
+                    "off for LightControlNet's sheets (their conditioning has no shadows).",
+                    default=D.occlusion,
+                    optional=True,
+                ),
                 io.Float.Input(
                     "jitter_deg",
                     tooltip="Random camera jitter at the reference views, degrees (absorbs misalignment).",
@@ -289,6 +297,7 @@ class SDSOptimize(io.ComfyNode):
         lambda_metallic_binary=D.lambda_metallic_binary,
         lambda_roughness_smooth=D.lambda_roughness_smooth,
         lambda_bump=D.lambda_bump,
+        occlusion=D.occlusion,
         **sds_knobs,
     ) -> io.NodeOutput:
         if not isinstance(texture, torch.nn.Module):
@@ -300,7 +309,10 @@ class SDSOptimize(io.ComfyNode):
         with node_errors(NAME), torch.inference_mode(False), torch.enable_grad(), work_device() as device:
             rendered = len(reference_views) + (sds_knobs.get("batch_size", S.batch_size) if model else 0)
             task = f"training on {rendered} views at {resolution}x{resolution}"
-            check_memory(device, task, train_bytes(rendered, resolution), 0, "resolution or batch_size")
+            need = train_bytes(rendered, resolution)
+            if occlusion:
+                need += occlusion_bytes(len(reference_views), resolution)
+            check_memory(device, task, need, 0, "resolution or batch_size")
             uv_mesh = ensure_uv(mesh, "auto", 2048)
             guidance = sds = None
             if model is not None:
@@ -318,6 +330,7 @@ class SDSOptimize(io.ComfyNode):
                 lambda_metallic_binary=lambda_metallic_binary,
                 lambda_roughness_smooth=lambda_roughness_smooth,
                 lambda_bump=lambda_bump,
+                occlusion=occlusion,
             )
             plan = f"SDS after {warmup} warm-up steps" if model is not None else "reference views only"
             logging.info(f"{NAME}: {iterations} iterations at {resolution}^2 on {device}, {plan}")
