@@ -171,7 +171,7 @@ No diffusion model: stage 2 fits the texture to four views you bring (from any i
 2. **Load Image**: one 2x2 sheet, tiles in the order front (azimuth 0), back (180), left raised (-75, elevation 15), right raised (75, elevation 15), camera distance 5, fov 30 deg, the object centred as FlashTex normalises it (RenderLightCondition shows the framing). Other cameras: set them in **FlashTex Views**.
 3. Queue: SDSOptimize (reconstruction + smoothness), BakeUV and ExportGLB write `output/flashtex/reference_*.glb`.
 
-Lighting in the photos ends up in the albedo; flat, even light works best.
+SDSOptimize's `occlusion` is on here: the mesh's own shadows (contact shadows, the light a part hides from its neighbour) are modelled, so a path tracer's or a camera's shadows stay out of the albedo. Set **FlashTex EnvironmentLight** to the light the views were made under; any other lighting in them ends up in the albedo, so flat, even light works best.
 """
 
 RELIGHT_NOTE = """## FlashTex relight preview
@@ -214,6 +214,7 @@ WORKFLOWS = {
                     "reference_views": ["3", 0],
                     "views": ["4", 0],
                     "light": ["5", 0],
+                    "occlusion": True,
                 },
                 None,
             ),

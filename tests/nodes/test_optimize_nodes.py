@@ -89,3 +89,26 @@ def test_hash_grid_texture_starts_from_the_mesh_texture(comfy, tmp_path):
         "FlashTex HashGridTexture: init_mesh has no texture or vertex colours"
         in result.error["exception_message"]
     )
+
+
+def test_occlusion_is_wired_through_the_node(comfy, tmp_path):
+    """A block on a slab: with occlusion on, the reconstruction's renders are shadowed, so the
+    trained texture differs from the one trained without it (same seed, same references)."""
+    slab = trimesh.creation.box([1.8, 0.2, 1.8])
+    slab.apply_translation([0.0, -0.5, 0.0])
+    block = trimesh.creation.box([0.4, 0.9, 0.4])
+    block.apply_translation([0.0, 0.05, 0.0])
+    path = tmp_path / "block_on_slab.obj"
+    trimesh.util.concatenate([slab, block]).export(path)
+    mesh = comfy.upload(path)
+    albedo = {}
+    for on in (False, True):
+        g = graph(mesh, 4, f"flashtex/occlusion_{on}")
+        g["5"]["inputs"]["occlusion"] = on
+        result = comfy.run(g)
+        assert result.ok, result.error_text()
+        saved = result.outputs["7"]["3d"][0]
+        glb = comfy.output_dir / saved["subfolder"] / saved["filename"]
+        assert_valid(glb)
+        albedo[on] = glb.read_bytes()
+    assert albedo[True] != albedo[False]
