@@ -20,6 +20,7 @@ until the run ends, so a step reads nothing back but the rasteriser's chunk size
 from __future__ import annotations
 
 import copy
+import logging
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -37,6 +38,8 @@ from .occlusion import ViewOcclusion
 from .render import RenderMesh, Surface, surface
 from .sampling import SurfaceSampler
 from .shading import perturb_normal, shade
+
+_log = logging.getLogger("flashtex")
 
 
 @dataclass(frozen=True)
@@ -242,9 +245,11 @@ class ReconstructionTerm:
             with torch.no_grad():
                 mask = surface(ctx.mesh, cams, cfg.resolution, cfg.resolution, cfg.backend).mask
                 indirect = srgb_to_linear_torch(target[mask]).mean(0)
+            t0 = time.perf_counter()
             self._occlusion[key] = ViewOcclusion(
                 ctx.mesh, cams, cfg.resolution, self.light, indirect, backend=cfg.backend
             )
+            _log.info("shadows at %d reference views measured in %.1f s", len(cams), time.perf_counter() - t0)
         return self._occlusion[key]
 
     def __call__(self, ctx: StepContext) -> torch.Tensor:

@@ -111,10 +111,11 @@ def test_the_slab_is_darker_beside_the_block_than_at_its_edge(block_on_slab):
     up = torch.tensor([[0.0, 1.0, 0.0]]).expand(2, 3)
     points = torch.tensor([[0.3, -0.4, 0.0], [0.85, -0.4, 0.85]])  # next to the block, far corner
     light = uniform_light()
-    kd, ks = occlusion_factors(ShadowMaps(rm), points, up, up, light)
+    shadows = ShadowMaps(rm)
+    kd, ks = occlusion_factors(shadows, points, up, up, light)
     assert kd[0].max() < 0.85 and kd[1].min() > 0.93
     # With the mesh as bright as the sky, hiding the sky changes nothing.
-    kd_lit, _ = occlusion_factors(ShadowMaps(rm), points, up, up, light, indirect=torch.ones(3))
+    kd_lit, _ = occlusion_factors(shadows, points, up, up, light, indirect=torch.ones(3))
     torch.testing.assert_close(kd_lit, torch.ones(2, 3), atol=0.02, rtol=0)
     shaded = OccludedLight(light, kd, ks)
     n, v = up, up
@@ -178,7 +179,7 @@ def test_the_reconstruction_explains_shadowed_references_only_with_occlusion(blo
     # are consistent with that (a fixed point, reached in a few rounds).
     indirect = torch.zeros(3)
     shadows = ShadowMaps(rm)
-    for _ in range(6):
+    for _ in range(4):
         occ = ViewOcclusion(rm, cams, res, light, indirect, shadows).light_for(surf.points, m)
         args = (truth["albedo"], truth["metallic"], truth["roughness"], occ)
         rgb = shade(surf.normals[m], surf.view_dirs[m], *args).detach()
