@@ -192,7 +192,7 @@ def occlusion_factors(
         light: an :class:`~flashtex.envlight.EnvironmentLight` (its ``specular`` is used).
         indirect: (3,) linear radiance of the mesh as blocked directions see it; default 0 (pure
             shadowing).
-        chunk: points at once (memory ~ chunk * D * 40 bytes).
+        chunk: points at once (memory ~ chunk * D * 64 bytes).
     """
     check_shape("points", points, ("P", 3))
     check_shape("normals", normals, (points.shape[0], 3))
@@ -231,8 +231,8 @@ class OccludedLight:
     ``diffuse(n)`` and ``specular(r, roughness)`` are the wrapped light's times the ratios
     (the specular one interpolated linearly in roughness between :data:`SPECULAR_LEVELS`,
     clamped at the ends), so :func:`flashtex.shading.shade` shades with shadows. The queries
-    must be for the points the ratios were made for, in their order: (P, 3), or shapes the
-    ratios broadcast against.
+    must be for the points the ratios were made for, in their order: directions (P, 3),
+    roughness (P, 1).
 
     Args:
         light: the :class:`~flashtex.envlight.EnvironmentLight`.
