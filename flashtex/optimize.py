@@ -54,8 +54,8 @@ class OptimizeConfig:
     ssim_weight: float = 0.2
     lambda_reg: float = 10.0
     # Material priors (flashtex.material_priors): what one light cannot decide. Weights chosen
-    # by the Blender benchmark (README "Fidelity against Blender"): on the hard-surface asset
-    # they took a dielectric's metallic from 0.25 to 0.03 and held-out PSNR up by 0.9-1.5 dB.
+    # by the Blender benchmark (README "Fidelity against Blender"): they took a dielectric's
+    # recovered metallic from 0.25 to 0.03 and raised held-out PSNR on every asset.
     lambda_metallic_binary: float = 10.0
     lambda_roughness_smooth: float = 100.0
     lambda_bump: float = 10.0
