@@ -43,7 +43,7 @@ from .cameras import Cameras, look_at
 from .checks import check_range, check_same_device, check_shape
 from .ggx import ggx_alpha, ggx_d
 from .raster import available_backends, rasterize
-from .render import RenderMesh, surface
+from .render import RenderMesh, Surface, surface
 
 # Roughness levels the specular ratio is measured at; shading interpolates between them.
 SPECULAR_LEVELS = (0.25, 0.5, 0.75, 1.0)
@@ -281,6 +281,8 @@ class ViewOcclusion:
         indirect: (3,) linear radiance blocked directions see (:func:`occlusion_factors`).
         shadows: the mesh's :class:`ShadowMaps` (default: made here, with their defaults).
         backend: the rasteriser.
+        surf: the views' :class:`~flashtex.render.Surface` at ``size`` when the caller has it
+            already (default: rendered here).
     """
 
     def __init__(
@@ -292,10 +294,12 @@ class ViewOcclusion:
         indirect: torch.Tensor | None = None,
         shadows: ShadowMaps | None = None,
         backend: str = "auto",
+        surf: Surface | None = None,
     ) -> None:
         self.cameras, self.size, self.light = cameras.to(mesh.device), int(size), light
         with torch.no_grad():
-            surf = surface(mesh, self.cameras, self.size, self.size, backend)
+            if surf is None:
+                surf = surface(mesh, self.cameras, self.size, self.size, backend)
             shadows = shadows if shadows is not None else ShadowMaps(mesh, backend=backend)
             m = surf.mask
             kd, ks = occlusion_factors(

@@ -240,14 +240,14 @@ class ReconstructionTerm:
         cfg = ctx.config
         key = (cfg.resolution, ctx.mesh.device)
         if key not in self._occlusion:
+            t0 = time.perf_counter()
             target = self.target(cfg.resolution, ctx.mesh.device)
             cams = self.cameras.to(ctx.mesh.device)
             with torch.no_grad():
-                mask = surface(ctx.mesh, cams, cfg.resolution, cfg.resolution, cfg.backend).mask
-                indirect = srgb_to_linear_torch(target[mask]).mean(0)
-            t0 = time.perf_counter()
+                surf = surface(ctx.mesh, cams, cfg.resolution, cfg.resolution, cfg.backend)
+                indirect = srgb_to_linear_torch(target[surf.mask]).mean(0)
             self._occlusion[key] = ViewOcclusion(
-                ctx.mesh, cams, cfg.resolution, self.light, indirect, backend=cfg.backend
+                ctx.mesh, cams, cfg.resolution, self.light, indirect, backend=cfg.backend, surf=surf
             )
             _log.info("shadows at %d reference views measured in %.1f s", len(cams), time.perf_counter() - t0)
         return self._occlusion[key]

@@ -26,10 +26,9 @@ from flashtex.shading import shade
 
 
 def hard_mesh(parts: list[trimesh.Trimesh]) -> Mesh:
-    v = np.concatenate([p.vertices for p in parts])
-    offsets = np.cumsum([0] + [len(p.vertices) for p in parts[:-1]])
-    f = np.concatenate([p.faces + o for p, o in zip(parts, offsets, strict=True)])
-    vmapping, f, n = crease_normals(v, f, 30.0)
+    joined = trimesh.util.concatenate(parts)
+    v = np.asarray(joined.vertices)
+    vmapping, f, n = crease_normals(v, np.asarray(joined.faces), 30.0)
     return Mesh(v[vmapping].astype(np.float32), f, None, np.eye(4), "test", v_nrm=n)
 
 
