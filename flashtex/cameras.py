@@ -128,6 +128,36 @@ class Cameras:
         return -self.world_to_cam[:, 2, :3]
 
 
+def turned_by_pixels(cameras: Cameras, shift_px: torch.Tensor, height: int) -> Cameras:
+    """The same cameras turned about their own centres so that their images move by ``shift_px``.
+
+    Args:
+        cameras: N cameras.
+        shift_px: (N, 2) how far the image content moves, in pixels of an image ``height`` tall
+            (x = right, y = down), on the cameras' device. Exact at the image centre; a 30 degree
+            view's corners move by at most 4 % more.
+        height: the image height the shift is measured in.
+
+    Returns:
+        Cameras with the same eyes, angles and field of view and turned ``world_to_cam``: unlike
+        an orbit, nothing moves against anything else in the image (no parallax).
+    """
+    check_shape("shift_px", shift_px, ("N", 2))
+    f = cameras.focal_px(height)
+    yaw = -torch.atan(shift_px[:, 0] / f)  # about the camera's y axis: + turns the view left
+    pitch = -torch.atan(shift_px[:, 1] / f)  # about its x axis: + turns it up
+    cy, sy, cp, sp = torch.cos(yaw), torch.sin(yaw), torch.cos(pitch), torch.sin(pitch)
+    turn = torch.zeros_like(cameras.world_to_cam)
+    one, zero = torch.ones_like(cy), torch.zeros_like(cy)
+    rot_y = torch.stack([cy, zero, sy, zero, one, zero, -sy, zero, cy], -1).reshape(-1, 3, 3)
+    rot_x = torch.stack([one, zero, zero, zero, cp, -sp, zero, sp, cp], -1).reshape(-1, 3, 3)
+    turn[:, :3, :3] = rot_x @ rot_y
+    turn[:, 3, 3] = 1.0
+    return Cameras(
+        cameras.eye, turn @ cameras.world_to_cam, cameras.fov_deg, cameras.azimuth_deg, cameras.elevation_deg
+    )
+
+
 def look_at(
     eye: torch.Tensor, target: torch.Tensor | None = None, up: tuple = (0.0, 1.0, 0.0)
 ) -> torch.Tensor:

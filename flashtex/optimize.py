@@ -30,7 +30,7 @@ import torch
 import torch.nn.functional as F
 
 from . import draws
-from .cameras import Cameras, orbit_tensors
+from .cameras import Cameras, orbit_tensors, turned_by_pixels
 from .checks import check_shape
 from .color import linear_to_display, srgb_to_linear_torch
 from .devices import concrete
@@ -49,7 +49,11 @@ class OptimizeConfig:
     iterations: int = 400
     lr: float = 0.01
     resolution: int = 512
+    # Orbit jitter absorbs the misalignment of generated views; pixel jitter (a shift within the
+    # pixel, in pixels) fits each pixel's whole area, as cameras and renderers record it. Without
+    # either, the field is only ever seen at the same pixel centres and is free between them.
     jitter_deg: float = 1.0
+    pixel_jitter: float = 1.0
     lambda_recon: float = 1000.0
     ssim_weight: float = 0.2
     lambda_reg: float = 10.0
@@ -75,6 +79,8 @@ class OptimizeConfig:
             raise ValueError(f"resolution must be in [16, 2048]. Got {self.resolution}")
         if self.lr <= 0:
             raise ValueError(f"lr must be > 0. Got {self.lr}")
+        if not 0 <= self.pixel_jitter <= 4:
+            raise ValueError(f"pixel_jitter must be in [0, 4] pixels. Got {self.pixel_jitter}")
 
 
 @dataclass
@@ -170,17 +176,28 @@ def render_field(
     return rgb, material
 
 
-def jittered(cameras: Cameras, jitter_deg: float, generator: torch.Generator) -> Cameras:
-    """The same cameras with azimuth and elevation moved by N(0, jitter_deg) each, drawn from the
-    CPU ``generator``; made on the CPU (a few numbers: the renderer moves them)."""
-    if jitter_deg <= 0:
-        return cameras
+def jittered(
+    cameras: Cameras,
+    jitter_deg: float,
+    generator: torch.Generator,
+    pixel_jitter: float = 0.0,
+    height: int = 512,
+) -> Cameras:
+    """The same cameras with azimuth and elevation moved by N(0, jitter_deg) each, then turned so
+    that the image moves by U(-pixel_jitter / 2, pixel_jitter / 2) pixels of an image ``height``
+    tall along x and y; drawn from the CPU ``generator``, made on the CPU (a few numbers: the
+    renderer moves them)."""
     cameras = cameras.to("cpu")
-    noise = draws.normal((len(cameras), 2), generator) * jitter_deg
-    dist = cameras.eye.norm(dim=-1)
-    return orbit_tensors(
-        cameras.azimuth_deg + noise[:, 0], cameras.elevation_deg + noise[:, 1], dist, cameras.fov_deg
-    )
+    if jitter_deg > 0:
+        noise = draws.normal((len(cameras), 2), generator) * jitter_deg
+        dist = cameras.eye.norm(dim=-1)
+        cameras = orbit_tensors(
+            cameras.azimuth_deg + noise[:, 0], cameras.elevation_deg + noise[:, 1], dist, cameras.fov_deg
+        )
+    if pixel_jitter > 0:
+        shift = (draws.rand((len(cameras), 2), generator) - 0.5) * pixel_jitter
+        cameras = turned_by_pixels(cameras, shift, height)
+    return cameras
 
 
 def masked_ssim_loss(a: torch.Tensor, b: torch.Tensor, mask: torch.Tensor, window: int = 11) -> torch.Tensor:
@@ -254,7 +271,7 @@ class ReconstructionTerm:
 
     def __call__(self, ctx: StepContext) -> torch.Tensor:
         cfg = ctx.config
-        cams = jittered(self.cameras, cfg.jitter_deg, ctx.generator)
+        cams = jittered(self.cameras, cfg.jitter_deg, ctx.generator, cfg.pixel_jitter, cfg.resolution)
         with torch.no_grad():
             surf = surface(ctx.mesh, cams, cfg.resolution, cfg.resolution, cfg.backend)
         light = self.light

@@ -1,7 +1,8 @@
 import pytest
 import torch
 
-from flashtex.cameras import canonical_cameras, orbit_cameras, rotation_y, sample_cameras
+from flashtex.cameras import canonical_cameras, orbit_cameras, rotation_y, sample_cameras, turned_by_pixels
+from flashtex.optimize import jittered
 
 
 def test_canonical_views_match_design():
@@ -66,3 +67,35 @@ def test_indexing_cameras():
     assert cams[-1].azimuth_deg.tolist() == [75.0] and len(cams[1:3]) == 2
     with pytest.raises(IndexError):
         cams[4]
+
+
+def test_turned_by_pixels_moves_the_image_without_parallax():
+    cams = canonical_cameras()
+    shift = torch.tensor([[1.0, 0.0], [0.0, 1.0], [0.5, -0.5], [-0.3, 0.7]])
+    turned = turned_by_pixels(cams, shift, 256)
+    torch.testing.assert_close(turned.eye, cams.eye)
+    r = turned.world_to_cam[:, :3, :3]
+    torch.testing.assert_close(r @ r.transpose(1, 2), torch.eye(3).expand(4, 3, 3), atol=1e-6, rtol=0)
+    # The origin sits at each view's centre: it moves by exactly the shift (x right, y down).
+    xy0 = cams.project(torch.zeros(1, 3), 256, 256)[0][:, 0]
+    xy1 = turned.project(torch.zeros(1, 3), 256, 256)[0][:, 0]
+    torch.testing.assert_close(xy1 - xy0, shift, atol=1e-4, rtol=0)
+    # Points near and far move alike (a turn, not an orbit): within 5 % of the shift.
+    pts = torch.tensor([[0.8, 0.6, 0.9], [-0.9, -0.7, -0.8]])
+    moved = turned.project(pts, 256, 256)[0] - cams.project(pts, 256, 256)[0]
+    assert float((moved - shift[:, None]).abs().max()) < 0.05
+
+
+def test_pixel_jitter_stays_within_its_box():
+    cams = canonical_cameras()
+    gen = torch.Generator().manual_seed(0)
+    centre = cams.project(torch.zeros(1, 3), 128, 128)[0][:, 0]
+    shifts = torch.stack(
+        [
+            jittered(cams, 0.0, gen, 1.0, 128).project(torch.zeros(1, 3), 128, 128)[0][:, 0] - centre
+            for _ in range(64)
+        ]
+    )
+    assert float(shifts.abs().max()) <= 0.5 + 1e-4
+    assert float(shifts.std()) > 0.2  # U(-0.5, 0.5) has a standard deviation of 0.29
+    torch.testing.assert_close(jittered(cams, 0.0, gen).world_to_cam, cams.world_to_cam)

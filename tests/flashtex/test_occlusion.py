@@ -189,7 +189,7 @@ def test_the_reconstruction_explains_shadowed_references_only_with_occlusion(blo
     loss = {}
     for on in (False, True):
         field = Uniform(0.6)
-        cfg = OptimizeConfig(resolution=res, jitter_deg=0.0, ssim_weight=0.0, occlusion=on)
+        cfg = OptimizeConfig(resolution=res, jitter_deg=0.0, pixel_jitter=0.0, ssim_weight=0.0, occlusion=on)
         value = term(StepContext(0, field, rm, cfg, torch.Generator().manual_seed(0)))
         value.backward()
         assert field.albedo.grad is not None and math.isfinite(float(field.albedo.grad))

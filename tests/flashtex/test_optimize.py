@@ -98,3 +98,48 @@ def test_reference_count_must_match_cameras(setup):
     rm, light, cams, refs = setup
     with pytest.raises(ValueError, match="got 3 reference views for 4 cameras"):
         ReconstructionTerm(refs[:3], cams, light)
+
+
+def test_pixel_jitter_fits_whole_pixels_not_their_centres():
+    """References that integrate each pixel (as cameras and path tracers do), fitted from fixed
+    views: sampling only the pixel centres overfits them, a shift within the pixel per step
+    fits the surface between them, which held-out views then see."""
+    import torch.nn.functional as F
+
+    from flashtex.cameras import orbit_cameras
+    from flashtex.color import linear_to_display
+    from flashtex.render import material_from_field, shade_surface, surface
+
+    tm = trimesh.creation.torus(1.0, 0.4, major_sections=32, minor_sections=16)
+    v, to_world = normalize_mesh(np.asarray(tm.vertices))
+    rm = RenderMesh.from_mesh(Mesh(v, np.asarray(tm.faces, dtype=np.int64), None, to_world, "torus"))
+    light = EnvironmentLight(studio_environment(64))
+    truth = ProceduralField("checker", 6.0, roughness=0.4)
+    res, sub = 32, 4
+
+    def area_render(field, cams):  # 4x4 samples per pixel, averaged
+        with torch.no_grad():
+            surf = surface(rm, cams, res * sub, res * sub)
+            img = linear_to_display(shade_surface(surf, material_from_field(field, surf), light))
+            cover = F.avg_pool2d(surf.mask[:, None].float(), sub)[:, 0]
+            return F.avg_pool2d(img.permute(0, 3, 1, 2), sub).permute(0, 2, 3, 1), cover > 0.999
+
+    cams = canonical_cameras()
+    refs, _ = area_render(truth, cams)
+    held = orbit_cameras([20.0, 160.0, -50.0, 100.0], [10.0, -5.0, 25.0, 5.0])
+    gt, mask = area_render(truth, held)
+    psnr = {}
+    for pixel_jitter in (0.0, 1.0):
+        cfg = OptimizeConfig(iterations=60, resolution=res, jitter_deg=0.0, pixel_jitter=pixel_jitter)
+        field = HashGridField(HashGridConfig(levels=8, log2_table_size=14, seed=0))
+        result = optimize_field(
+            field, rm, [ReconstructionTerm(refs, cams, light), AlbedoSmoothnessTerm(rm)], cfg
+        )
+        out, _ = area_render(result.field, held)
+        psnr[pixel_jitter] = -10 * np.log10(((out - gt) ** 2)[mask].mean().item())
+    assert psnr[1.0] > psnr[0.0] + 0.8, psnr  # measured: 22.8 against 20.9 dB
+
+
+def test_pixel_jitter_is_checked():
+    with pytest.raises(ValueError, match="pixel_jitter"):
+        OptimizeConfig(pixel_jitter=-1.0).validate()
