@@ -162,6 +162,12 @@ def main() -> None:
         default="on",
         help="--blender: shadows in stage 2's reconstruction (the reference-images workflow: on)",
     )
+    ap.add_argument(
+        "--jitter", type=float, default=None, help="--blender: camera jitter, degrees (default: the pack's)"
+    )
+    ap.add_argument(
+        "--pixel-jitter", type=float, default=None, help="--blender: sub-pixel jitter (default: the pack's)"
+    )
     args = ap.parse_args()
     if args.blender:
         import blender_fidelity
@@ -178,6 +184,8 @@ def main() -> None:
             args.only,
             priors,
             args.occlusion == "on",
+            d.jitter_deg if args.jitter is None else args.jitter,
+            d.pixel_jitter if args.pixel_jitter is None else args.pixel_jitter,
         )
         blender_fidelity.print_table(blender_fidelity.run(settings, back_project), settings)
         return

@@ -60,6 +60,8 @@ class Settings:
     only: str = ""
     priors: tuple[float, float, float] = (0.0, 0.0, 0.0)  # metallic binary, roughness smooth, bump
     occlusion: bool = True  # shadows in the reconstruction (OptimizeConfig.occlusion)
+    jitter_deg: float = 1.0  # OptimizeConfig.jitter_deg
+    pixel_jitter: float = 0.0  # OptimizeConfig.pixel_jitter
 
 
 def hard_surface_mesh() -> Mesh:
@@ -203,6 +205,8 @@ def run(settings: Settings, back_project) -> list[dict]:
                 lambda_roughness_smooth=settings.priors[1],
                 lambda_bump=settings.priors[2],
                 occlusion=settings.occlusion,
+                jitter_deg=settings.jitter_deg,
+                pixel_jitter=settings.pixel_jitter,
             ),
             warmup=settings.iterations,
         )
@@ -234,7 +238,9 @@ def run(settings: Settings, back_project) -> list[dict]:
 def print_table(rows: list[dict], settings: Settings) -> None:
     print(
         f"\nBlender Cycles ({settings.samples} spp, denoised) at {settings.held_out} held-out views, "
-        f"{settings.resolution}^2; stage 2: {settings.iterations} iterations; maps {settings.texture}^2"
+        f"{settings.resolution}^2; stage 2: {settings.iterations} iterations; maps {settings.texture}^2; "
+        f"occlusion {'on' if settings.occlusion else 'off'}; jitter {settings.jitter_deg:g} deg, "
+        f"{settings.pixel_jitter:g} px"
     )
     print("masked PSNR (dB, display sRGB) against Cycles' render of the ground-truth GLB")
     print(
