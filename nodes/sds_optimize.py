@@ -242,7 +242,8 @@ class SDSOptimize(io.ComfyNode):
                 ),
                 io.Float.Input(
                     "jitter_deg",
-                    tooltip="Random camera jitter at the reference views, degrees (absorbs misalignment).",
+                    tooltip="Random camera jitter at the reference views, degrees: absorbs generated views' "
+                    "misalignment, blurs exact ones (use 0 for renders made at the views).",
                     default=D.jitter_deg,
                     min=0.0,
                     max=10.0,
@@ -262,6 +263,17 @@ class SDSOptimize(io.ComfyNode):
                     "light", optional=True, tooltip="The reference light (default: built-in studio)."
                 ),
                 *_sds_inputs(),
+                io.Float.Input(
+                    "pixel_jitter",
+                    tooltip="Random shift of the render within each pixel, pixels: fits the whole pixel as "
+                    "a camera or renderer records it, not only its centre. With exact references (renders "
+                    "at the views) use 1 with jitter_deg 0.",
+                    default=D.pixel_jitter,
+                    min=0.0,
+                    max=4.0,
+                    step=0.1,
+                    optional=True,
+                ),
             ],
             outputs=[
                 TEXTURE.Output("trained_texture", display_name="trained_texture"),
@@ -298,6 +310,7 @@ class SDSOptimize(io.ComfyNode):
         lambda_roughness_smooth=D.lambda_roughness_smooth,
         lambda_bump=D.lambda_bump,
         occlusion=D.occlusion,
+        pixel_jitter=D.pixel_jitter,
         **sds_knobs,
     ) -> io.NodeOutput:
         if not isinstance(texture, torch.nn.Module):
@@ -326,6 +339,7 @@ class SDSOptimize(io.ComfyNode):
                 lambda_recon=lambda_recon,
                 lambda_reg=lambda_reg,
                 jitter_deg=jitter_deg,
+                pixel_jitter=pixel_jitter,
                 seed=seed,
                 lambda_metallic_binary=lambda_metallic_binary,
                 lambda_roughness_smooth=lambda_roughness_smooth,

@@ -112,3 +112,23 @@ def test_occlusion_is_wired_through_the_node(comfy, tmp_path):
         assert_valid(glb)
         albedo[on] = glb.read_bytes()
     assert albedo[True] != albedo[False]
+
+
+def test_pixel_jitter_is_wired_through_the_node(comfy, sphere_file):
+    """With the orbit jitter off, the views only move within their pixels when pixel_jitter is
+    on: the trained textures differ; an out-of-range value is refused by the server."""
+    glbs = {}
+    for pixel_jitter in (0.0, 1.0):
+        g = graph(sphere_file, 4, f"flashtex/pixel_jitter_{pixel_jitter:g}")
+        g["5"]["inputs"].update(jitter_deg=0.0, pixel_jitter=pixel_jitter)
+        result = comfy.run(g)
+        assert result.ok, result.error_text()
+        saved = result.outputs["7"]["3d"][0]
+        glb = comfy.output_dir / saved["subfolder"] / saved["filename"]
+        assert_valid(glb)
+        glbs[pixel_jitter] = glb.read_bytes()
+    assert glbs[0.0] != glbs[1.0]
+    g = graph(sphere_file, 2, "flashtex/pixel_jitter_bad")
+    g["5"]["inputs"]["pixel_jitter"] = 9.0
+    result = comfy.run(g)
+    assert not result.ok and "pixel_jitter" in result.error_text()
