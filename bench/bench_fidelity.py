@@ -163,7 +163,10 @@ def main() -> None:
         help="--blender: shadows in stage 2's reconstruction (the reference-images workflow: on)",
     )
     ap.add_argument(
-        "--jitter", type=float, default=None, help="--blender: camera jitter, degrees (default: the pack's)"
+        "--jitter",
+        type=float,
+        default=0.0,
+        help="--blender: orbit jitter, degrees (the reference-images workflow: 0, its views are exact)",
     )
     ap.add_argument(
         "--pixel-jitter", type=float, default=None, help="--blender: sub-pixel jitter (default: the pack's)"
@@ -184,7 +187,7 @@ def main() -> None:
             args.only,
             priors,
             args.occlusion == "on",
-            d.jitter_deg if args.jitter is None else args.jitter,
+            args.jitter,
             d.pixel_jitter if args.pixel_jitter is None else args.pixel_jitter,
         )
         blender_fidelity.print_table(blender_fidelity.run(settings, back_project), settings)

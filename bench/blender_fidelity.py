@@ -7,8 +7,9 @@ material baked to UV maps and written as a GLB:
 1. Cycles renders the GLB at the 4 canonical views under an HDRI (the pack's studio map written
    as an EXR): the reference images, as the reference-images workflow takes them.
 2. The pack reconstructs from those: stage 2 (``train_texture``, reference views only, with
-   shadows in the reconstruction as the reference-images workflow has them; ``--occlusion off``
-   without) and the paper's back-projection baseline; both baked and written as GLBs.
+   shadows in the reconstruction and no orbit jitter, as the reference-images workflow has
+   them; ``--occlusion off`` and ``--jitter 1`` change that) and the paper's back-projection
+   baseline; both baked and written as GLBs.
 3. Cycles renders ground truth, stage 2 and baseline at held-out views under the same HDRI and
    under the HDRI turned 90 degrees; masked PSNR (display sRGB, pixels Cycles covers fully).
 4. Mean absolute error of the baked albedo (linear), roughness and metallic against the ground
@@ -60,8 +61,8 @@ class Settings:
     only: str = ""
     priors: tuple[float, float, float] = (0.0, 0.0, 0.0)  # metallic binary, roughness smooth, bump
     occlusion: bool = True  # shadows in the reconstruction (OptimizeConfig.occlusion)
-    jitter_deg: float = 1.0  # OptimizeConfig.jitter_deg
-    pixel_jitter: float = 0.0  # OptimizeConfig.pixel_jitter
+    jitter_deg: float = 0.0  # OptimizeConfig.jitter_deg, as the reference-images workflow has it
+    pixel_jitter: float = 1.0  # OptimizeConfig.pixel_jitter
 
 
 def hard_surface_mesh() -> Mesh:
