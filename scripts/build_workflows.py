@@ -165,7 +165,7 @@ The relightable graph on another SD1.5 fine-tune: any SD1.5 checkpoint works in 
 
 REFERENCE_NOTE = """## FlashTex: texture from your own reference images
 
-No diffusion model: stage 2 fits the texture to four views you bring (from any image model, paint-overs or photos).
+No diffusion model: stage 2 fits the texture to four views you bring (renders or photos at the cameras below; generated or painted views work too, with `jitter_deg` at 1).
 
 1. {mesh}
 2. **Load Image**: one 2x2 sheet, tiles in the order front (azimuth 0), back (180), left raised (-75, elevation 15), right raised (75, elevation 15), camera distance 5, fov 30 deg, the object centred as FlashTex normalises it (RenderLightCondition shows the framing). Other cameras: set them in **FlashTex Views**.
