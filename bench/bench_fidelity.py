@@ -171,6 +171,9 @@ def main() -> None:
     ap.add_argument(
         "--pixel-jitter", type=float, default=None, help="--blender: sub-pixel jitter (default: the pack's)"
     )
+    ap.add_argument(
+        "--seed", type=int, default=0, help="--blender: seed of stage 2's draws (jitter, regulariser points)"
+    )
     args = ap.parse_args()
     if args.blender:
         import blender_fidelity
@@ -189,6 +192,7 @@ def main() -> None:
             args.occlusion == "on",
             args.jitter,
             d.pixel_jitter if args.pixel_jitter is None else args.pixel_jitter,
+            args.seed,
         )
         blender_fidelity.print_table(blender_fidelity.run(settings, back_project), settings)
         return

@@ -63,6 +63,7 @@ class Settings:
     occlusion: bool = True  # shadows in the reconstruction (OptimizeConfig.occlusion)
     jitter_deg: float = 0.0  # OptimizeConfig.jitter_deg, as the reference-images workflow has it
     pixel_jitter: float = 1.0  # OptimizeConfig.pixel_jitter
+    seed: int = 0  # OptimizeConfig.seed
 
 
 def hard_surface_mesh() -> Mesh:
@@ -208,6 +209,7 @@ def run(settings: Settings, back_project) -> list[dict]:
                 occlusion=settings.occlusion,
                 jitter_deg=settings.jitter_deg,
                 pixel_jitter=settings.pixel_jitter,
+                seed=settings.seed,
             ),
             warmup=settings.iterations,
         )
@@ -241,7 +243,7 @@ def print_table(rows: list[dict], settings: Settings) -> None:
         f"\nBlender Cycles ({settings.samples} spp, denoised) at {settings.held_out} held-out views, "
         f"{settings.resolution}^2; stage 2: {settings.iterations} iterations; maps {settings.texture}^2; "
         f"occlusion {'on' if settings.occlusion else 'off'}; jitter {settings.jitter_deg:g} deg, "
-        f"{settings.pixel_jitter:g} px"
+        f"{settings.pixel_jitter:g} px; seed {settings.seed}"
     )
     print("masked PSNR (dB, display sRGB) against Cycles' render of the ground-truth GLB")
     print(
