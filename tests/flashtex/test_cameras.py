@@ -2,7 +2,6 @@ import pytest
 import torch
 
 from flashtex.cameras import canonical_cameras, orbit_cameras, rotation_y, sample_cameras, turned_by_pixels
-from flashtex.optimize import jittered
 
 
 def test_canonical_views_match_design():
@@ -84,18 +83,3 @@ def test_turned_by_pixels_moves_the_image_without_parallax():
     pts = torch.tensor([[0.8, 0.6, 0.9], [-0.9, -0.7, -0.8]])
     moved = turned.project(pts, 256, 256)[0] - cams.project(pts, 256, 256)[0]
     assert float((moved - shift[:, None]).abs().max()) < 0.05
-
-
-def test_pixel_jitter_stays_within_its_box():
-    cams = canonical_cameras()
-    gen = torch.Generator().manual_seed(0)
-    centre = cams.project(torch.zeros(1, 3), 128, 128)[0][:, 0]
-    shifts = torch.stack(
-        [
-            jittered(cams, 0.0, gen, 1.0, 128).project(torch.zeros(1, 3), 128, 128)[0][:, 0] - centre
-            for _ in range(64)
-        ]
-    )
-    assert float(shifts.abs().max()) <= 0.5 + 1e-4
-    assert float(shifts.std()) > 0.2  # U(-0.5, 0.5) has a standard deviation of 0.29
-    torch.testing.assert_close(jittered(cams, 0.0, gen).world_to_cam, cams.world_to_cam)

@@ -1,10 +1,12 @@
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 import trimesh
 
 from flashtex.bake import ensure_uv
-from flashtex.cameras import canonical_cameras
+from flashtex.cameras import canonical_cameras, orbit_cameras
+from flashtex.color import linear_to_display
 from flashtex.demo import reference_views
 from flashtex.environments import studio_environment
 from flashtex.envlight import EnvironmentLight
@@ -15,10 +17,11 @@ from flashtex.optimize import (
     OptimizeConfig,
     ReconstructionTerm,
     Schedule,
+    jittered,
     optimize_field,
 )
 from flashtex.procedural import ProceduralField
-from flashtex.render import RenderMesh
+from flashtex.render import RenderMesh, material_from_field, shade_surface, surface
 
 
 @pytest.fixture(scope="module")
@@ -104,12 +107,6 @@ def test_pixel_jitter_fits_whole_pixels_not_their_centres():
     """References that integrate each pixel (as cameras and path tracers do), fitted from fixed
     views: sampling only the pixel centres overfits them, a shift within the pixel per step
     fits the surface between them, which held-out views then see."""
-    import torch.nn.functional as F
-
-    from flashtex.cameras import orbit_cameras
-    from flashtex.color import linear_to_display
-    from flashtex.render import material_from_field, shade_surface, surface
-
     tm = trimesh.creation.torus(1.0, 0.4, major_sections=32, minor_sections=16)
     v, to_world = normalize_mesh(np.asarray(tm.vertices))
     rm = RenderMesh.from_mesh(Mesh(v, np.asarray(tm.faces, dtype=np.int64), None, to_world, "torus"))
@@ -143,3 +140,18 @@ def test_pixel_jitter_fits_whole_pixels_not_their_centres():
 def test_pixel_jitter_is_checked():
     with pytest.raises(ValueError, match="pixel_jitter"):
         OptimizeConfig(pixel_jitter=-1.0).validate()
+
+
+def test_pixel_jitter_stays_within_its_box():
+    cams = canonical_cameras()
+    gen = torch.Generator().manual_seed(0)
+    centre = cams.project(torch.zeros(1, 3), 128, 128)[0][:, 0]
+    shifts = torch.stack(
+        [
+            jittered(cams, 0.0, gen, 1.0, 128).project(torch.zeros(1, 3), 128, 128)[0][:, 0] - centre
+            for _ in range(64)
+        ]
+    )
+    assert float(shifts.abs().max()) <= 0.5 + 1e-4
+    assert float(shifts.std()) > 0.2  # U(-0.5, 0.5) has a standard deviation of 0.29
+    torch.testing.assert_close(jittered(cams, 0.0, gen).world_to_cam, cams.world_to_cam)
