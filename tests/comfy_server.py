@@ -158,6 +158,12 @@ class ComfyServer(ComfyProcess):
     def output_dir(self) -> Path:
         return self.base / "output"
 
+    def saved_glb(self, result: PromptResult, node_id: str) -> Path:
+        """The file that node ``node_id`` (an ExportGLB) of a finished prompt wrote: its first
+        ``3d`` output, under :attr:`output_dir`."""
+        saved = result.outputs[node_id]["3d"][0]
+        return self.output_dir / saved["subfolder"] / saved["filename"]
+
     def object_info(self) -> dict:
         return requests.get(self.url + "/object_info", timeout=30).json()
 

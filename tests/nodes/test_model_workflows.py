@@ -51,5 +51,4 @@ def test_model_workflow_runs_to_a_valid_glb(model_server, name):
     result = model_server.run(speed_up(graph), timeout_s=600)
     assert result.ok, result.error_text() + model_server.log_tail(60)
     export = next(k for k, n in graph.items() if n["class_type"] == "FlashTexExportGLB")
-    saved = result.outputs[export]["3d"][0]
-    assert_valid(model_server.output_dir / saved["subfolder"] / saved["filename"])
+    assert_valid(model_server.saved_glb(result, export))

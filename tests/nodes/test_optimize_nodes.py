@@ -33,11 +33,19 @@ def graph(mesh_file: str, iterations: int, prefix: str) -> dict:
     }
 
 
+def trained_glb(comfy, g: dict) -> bytes:
+    """Run ``g`` (a :func:`graph`), check the GLB it wrote and return its bytes."""
+    result = comfy.run(g)
+    assert result.ok, result.error_text()
+    glb = comfy.saved_glb(result, "7")
+    assert_valid(glb)
+    return glb.read_bytes()
+
+
 def test_reference_only_graph_writes_a_valid_glb(comfy, sphere_file):
     result = comfy.run(graph(sphere_file, 6, "flashtex/opt"))
     assert result.ok, result.error_text()
-    saved = result.outputs["7"]["3d"][0]
-    assert_valid(comfy.output_dir / saved["subfolder"] / saved["filename"])
+    assert_valid(comfy.saved_glb(result, "7"))
 
 
 def test_wrong_texture_and_reference_count_are_node_errors(comfy, sphere_file):
@@ -105,12 +113,7 @@ def test_occlusion_is_wired_through_the_node(comfy, tmp_path):
     for on in (False, True):
         g = graph(mesh, 4, f"flashtex/occlusion_{on}")
         g["5"]["inputs"]["occlusion"] = on
-        result = comfy.run(g)
-        assert result.ok, result.error_text()
-        saved = result.outputs["7"]["3d"][0]
-        glb = comfy.output_dir / saved["subfolder"] / saved["filename"]
-        assert_valid(glb)
-        albedo[on] = glb.read_bytes()
+        albedo[on] = trained_glb(comfy, g)
     assert albedo[True] != albedo[False]
 
 
@@ -121,12 +124,7 @@ def test_pixel_jitter_is_wired_through_the_node(comfy, sphere_file):
     for pixel_jitter in (0.0, 1.0):
         g = graph(sphere_file, 4, f"flashtex/pixel_jitter_{pixel_jitter:g}")
         g["5"]["inputs"].update(jitter_deg=0.0, pixel_jitter=pixel_jitter)
-        result = comfy.run(g)
-        assert result.ok, result.error_text()
-        saved = result.outputs["7"]["3d"][0]
-        glb = comfy.output_dir / saved["subfolder"] / saved["filename"]
-        assert_valid(glb)
-        glbs[pixel_jitter] = glb.read_bytes()
+        glbs[pixel_jitter] = trained_glb(comfy, g)
     assert glbs[0.0] != glbs[1.0]
     g = graph(sphere_file, 2, "flashtex/pixel_jitter_bad")
     g["5"]["inputs"]["pixel_jitter"] = 9.0

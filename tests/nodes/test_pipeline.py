@@ -105,8 +105,7 @@ def test_server_survives_the_mesh_that_segfaults_xatlas(comfy, tmp_path):
     assert comfy.alive()
     assert result.ok, result.error_text()  # recovered by retrying in parts
     assert "crashed with signal 11" in comfy.log_tail(400)  # it really did crash, in the child
-    saved = result.outputs["4"]["3d"][0]
-    assert_valid(comfy.output_dir / saved["subfolder"] / saved["filename"])
+    assert_valid(comfy.saved_glb(result, "4"))
 
 
 def test_an_edited_input_file_re_executes(comfy, tmp_path):
@@ -122,7 +121,6 @@ def test_an_edited_input_file_re_executes(comfy, tmp_path):
     assert first.ok and second.ok, (first.error_text(), second.error_text())
     faces = []
     for result in (first, second):
-        saved = result.outputs["4"]["3d"][0]
-        scene = trimesh.load(comfy.output_dir / saved["subfolder"] / saved["filename"])
+        scene = trimesh.load(comfy.saved_glb(result, "4"))
         faces.append(len(next(iter(scene.geometry.values())).faces))
     assert faces == [12, 80]

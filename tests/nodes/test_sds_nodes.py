@@ -102,8 +102,7 @@ def graph(mesh_file: str, prefix: str, iterations: int = 4, **sds) -> dict:
 def test_whole_graph_with_tiny_models_writes_a_valid_glb(comfy, models, ball):
     result = comfy.run(graph(ball, "flashtex/sds"))
     assert result.ok, result.error_text() + comfy.log_tail(80)
-    saved = result.outputs["17"]["3d"][0]
-    assert_valid(comfy.output_dir / saved["subfolder"] / saved["filename"])
+    assert_valid(comfy.saved_glb(result, "17"))
 
 
 def test_model_without_vae_is_a_node_error(comfy, models, ball):
