@@ -63,6 +63,10 @@ class OptimizeConfig:
     lambda_metallic_binary: float = 10.0
     lambda_roughness_smooth: float = 100.0
     lambda_bump: float = 10.0
+    # Fill of the surface no reference view sees, from the nearest seen surface
+    # (flashtex.unseen): without it, a reference-only run leaves those parts as its hash grid has
+    # them. With SDS it runs in the warm-up only: then SDS paints them.
+    lambda_fill: float = 10.0
     # Shadows in the reconstruction's forward model (flashtex.occlusion): for references from a
     # path tracer or photos, whose shadows would otherwise be painted into the albedo. Off by
     # default: LightControlNet's images follow its conditioning, which has none.
@@ -79,6 +83,8 @@ class OptimizeConfig:
             raise ValueError(f"resolution must be in [16, 2048]. Got {self.resolution}")
         if self.lr <= 0:
             raise ValueError(f"lr must be > 0. Got {self.lr}")
+        if not self.lambda_fill >= 0:
+            raise ValueError(f"lambda_fill must be >= 0. Got {self.lambda_fill}")
         if not 0 <= self.pixel_jitter <= 4:
             raise ValueError(f"pixel_jitter must be in [0, 4] pixels. Got {self.pixel_jitter}")
 
@@ -131,7 +137,9 @@ class Schedule:
     """Which kinds of term run at a step, and how far the run is past its warm-up.
 
     ``"recon"`` terms always run before ``warmup``; with ``alternate``, ``"sds"`` terms run on
-    even steps after warm-up and ``"recon"`` on odd ones; ``"reg"`` terms every step.
+    even steps after warm-up and ``"recon"`` on odd ones; ``"reg"`` terms every step; ``"fill"``
+    terms (what the references do not see) every step, but with ``alternate`` only in the
+    warm-up: after it, SDS paints those parts, from the warm-up's fill as its start.
     """
 
     warmup: int = 50
@@ -144,6 +152,8 @@ class Schedule:
     def active(self, kind: str, step: int) -> bool:
         if kind == "reg":
             return True
+        if kind == "fill":
+            return not self.alternate or step < self.warmup
         if not self.alternate or step < self.warmup:
             return kind == "recon"
         return (kind == "sds") == ((step - self.warmup) % 2 == 0)
@@ -332,7 +342,7 @@ def optimize_field(
         field_: a torch module following the :mod:`flashtex.field` protocol, on any device.
         mesh: the mesh to render; the run happens on its device.
         terms: loss terms; each has ``name`` and a kind (``kinds[name]``, default = its name:
-            ``"recon"``, ``"sds"`` or ``"reg"``) that the ``schedule`` switches.
+            ``"recon"``, ``"sds"``, ``"reg"`` or ``"fill"``) that the ``schedule`` switches.
         schedule: which kinds run when (default: reconstruction and regulariser every step).
         on_step: called after each step with (step + 1, total, losses), the losses of the terms
             that ran as 0-dim tensors on the device (reading one waits for the device); an

@@ -2,9 +2,10 @@
 
 :func:`train_texture` is what the SDSOptimize node and ``python -m flashtex demo`` run. It puts
 the mesh, the references, the cameras and the light on ``device``, builds the loss terms (the
-reconstruction against the references, the albedo regulariser and, with a guidance, score
-distillation), runs :func:`flashtex.optimize.optimize_field` under a :class:`Schedule` (warm-up,
-then SDS and reconstruction alternate) and reports progress with a preview image.
+reconstruction against the references, the albedo regulariser, the material priors, the fill of
+what no reference sees and, with a guidance, score distillation), runs
+:func:`flashtex.optimize.optimize_field` under a :class:`Schedule` (warm-up, then SDS and
+reconstruction alternate) and reports progress with a preview image.
 
 Conventions are those of :mod:`flashtex.optimize`: references (N, H, W, 3) float32 display sRGB
 in [0, 1], one per camera of ``cameras``; previews (H, W, 3) float32 display sRGB on the CPU.
@@ -31,6 +32,7 @@ from .optimize import (
 )
 from .render import RenderMesh
 from .sds import Guidance, SDSConfig, SDSTerm
+from .unseen import UnseenFillTerm
 
 # The kinds whose renders a progress preview shows, first choice first.
 PREVIEW_KINDS = ("sds", "recon")
@@ -89,6 +91,7 @@ def train_texture(
         rm, config.lambda_metallic_binary, config.lambda_roughness_smooth, config.lambda_bump
     )
     terms += priors
+    terms.append(UnseenFillTerm(cameras, config.lambda_fill))
     if guidance is not None:
         terms.append(SDSTerm(guidance, light, sds or SDSConfig(), canonical=cameras))
     schedule = Schedule(warmup=warmup, alternate=guidance is not None)

@@ -51,7 +51,8 @@ def test_reconstruction_only_trains_on_the_device_and_reports_progress(scene, de
     assert sorted(shown) == [5, 10, 12]  # every 5th step and the last
     assert all(p.shape == (32, 32, 3) and p.device.type == "cpu" for p in shown.values())
     priors = {"metallic_binary", "roughness_smooth", "bump"}  # on by default
-    assert all(set(r) == {"recon", "reg", *priors} for r in result.losses)
+    # The ball's poles are out of the canonical views: the fill runs too.
+    assert all(set(r) == {"recon", "reg", "fill", *priors} for r in result.losses)
     assert next(result.field.parameters()).device.type == device.type
     assert next(given.parameters()).device.type == "cpu"  # the input is left where it was
 
@@ -67,6 +68,7 @@ def test_with_guidance_warmup_then_sds_alternates_and_the_preview_follows_the_ki
     )  # fmt: skip
     kinds = ["sds" if "sds" in r else "recon" for r in result.losses]
     assert kinds == ["recon"] * 3 + ["sds", "recon"] * 2 + ["sds"]
+    assert ["fill" in r for r in result.losses] == [True] * 3 + [False] * 5  # then SDS paints them
     assert len(guidance.calls) == 3
     # An SDS step shows the SDS render (2 random views), a reconstruction step a reference view.
     sds_step, recon_step = 4, 5
