@@ -274,6 +274,16 @@ class SDSOptimize(io.ComfyNode):
                     step=0.1,
                     optional=True,
                 ),
+                io.Float.Input(
+                    "lambda_fill",
+                    tooltip="Paints what no reference view sees (the underside, the insides of rings) like "
+                    "the nearest surface a view sees. With a diffusion model connected it runs in the "
+                    "warm-up only; then SDS paints those parts. 0: leave them as the field starts.",
+                    default=D.lambda_fill,
+                    min=0.0,
+                    max=1e4,
+                    optional=True,
+                ),
             ],
             outputs=[
                 TEXTURE.Output("trained_texture", display_name="trained_texture"),
@@ -311,6 +321,7 @@ class SDSOptimize(io.ComfyNode):
         lambda_bump=D.lambda_bump,
         occlusion=D.occlusion,
         pixel_jitter=D.pixel_jitter,
+        lambda_fill=D.lambda_fill,
         **sds_knobs,
     ) -> io.NodeOutput:
         if not isinstance(texture, torch.nn.Module):
@@ -344,6 +355,7 @@ class SDSOptimize(io.ComfyNode):
                 lambda_metallic_binary=lambda_metallic_binary,
                 lambda_roughness_smooth=lambda_roughness_smooth,
                 lambda_bump=lambda_bump,
+                lambda_fill=lambda_fill,
                 occlusion=occlusion,
             )
             plan = f"SDS after {warmup} warm-up steps" if model is not None else "reference views only"

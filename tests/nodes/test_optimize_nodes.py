@@ -99,16 +99,22 @@ def test_hash_grid_texture_starts_from_the_mesh_texture(comfy, tmp_path):
     )
 
 
-def test_occlusion_is_wired_through_the_node(comfy, tmp_path):
-    """A block on a slab: with occlusion on, the reconstruction's renders are shadowed, so the
-    trained texture differs from the one trained without it (same seed, same references)."""
+def block_on_slab(comfy, tmp_path) -> str:
+    """A block standing on a slab, uploaded: it shadows the slab, and no canonical view sees the
+    slab's underside."""
     slab = trimesh.creation.box([1.8, 0.2, 1.8])
     slab.apply_translation([0.0, -0.5, 0.0])
     block = trimesh.creation.box([0.4, 0.9, 0.4])
     block.apply_translation([0.0, 0.05, 0.0])
     path = tmp_path / "block_on_slab.obj"
     trimesh.util.concatenate([slab, block]).export(path)
-    mesh = comfy.upload(path)
+    return comfy.upload(path)
+
+
+def test_occlusion_is_wired_through_the_node(comfy, tmp_path):
+    """With occlusion on, the reconstruction's renders are shadowed, so the trained texture
+    differs from the one trained without it (same seed, same references)."""
+    mesh = block_on_slab(comfy, tmp_path)
     albedo = {}
     for on in (False, True):
         g = graph(mesh, 4, f"flashtex/occlusion_{on}")
@@ -130,3 +136,19 @@ def test_pixel_jitter_is_wired_through_the_node(comfy, sphere_file):
     g["5"]["inputs"]["pixel_jitter"] = 9.0
     result = comfy.run(g)
     assert not result.ok and "pixel_jitter" in result.error_text()
+
+
+def test_unseen_fill_is_wired_through_the_node(comfy, tmp_path):
+    """No view sees the slab's underside: the fill paints it, so the textures with and without
+    the fill differ; a negative weight is refused by the server."""
+    mesh = block_on_slab(comfy, tmp_path)
+    glbs = {}
+    for weight in (0.0, 10.0):
+        g = graph(mesh, 4, f"flashtex/fill_{weight:g}")
+        g["5"]["inputs"]["lambda_fill"] = weight
+        glbs[weight] = trained_glb(comfy, g)
+    assert glbs[0.0] != glbs[10.0]
+    g = graph(mesh, 2, "flashtex/fill_bad")
+    g["5"]["inputs"]["lambda_fill"] = -1.0
+    result = comfy.run(g)
+    assert not result.ok and "lambda_fill" in result.error_text()
