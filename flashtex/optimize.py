@@ -108,7 +108,9 @@ def surface_neighbours(ctx: StepContext, sampler: SurfaceSampler) -> tuple[dict,
     ``reg_points`` points drawn on the surface (``sampler``, from the run's generator), ``delta``
     ~ N(0, ``reg_offset``^2) per axis. Drawn and evaluated once a step, by the first term that
     asks, and shared by the regularisers: one field call (and its backward) instead of one a
-    term, which on a hash grid costs about as much for 8k points as for 100k.
+    term, which on a hash grid costs about as much for 8k points as for 100k (its backward
+    clears and adds a gradient the size of the whole table). The same call evaluates the points
+    terms asked for before the step (:func:`requested`).
 
     Returns:
         ``(at_p, at_q)``: the field's outputs (:mod:`flashtex.field`), each (reg_points, C).
@@ -117,15 +119,37 @@ def surface_neighbours(ctx: StepContext, sampler: SurfaceSampler) -> tuple[dict,
         cfg = ctx.config
         p = sampler.points(*sampler.sample(cfg.reg_points, ctx.generator))
         q = p + draws.normal(p.shape, ctx.generator, p.device) * cfg.reg_offset
-        out = ctx.field(torch.cat([p, q]))
-        n = p.shape[0]
-        at_p, at_q = {k: v[:n] for k, v in out.items()}, {k: v[n:] for k, v in out.items()}
-        ctx.cache["surface_neighbours"] = (at_p, at_q)
+        asked = ctx.cache.get("requests", {})
+        parts = [p, q, *asked.values()]
+        out = ctx.field(torch.cat(parts))
+        pieces = [{k: v for k, v in zip(out, chunk, strict=True)} for chunk in _split(out, parts)]
+        ctx.cache["surface_neighbours"] = (pieces[0], pieces[1])
+        ctx.cache["answers"] = dict(zip(asked, pieces[2:], strict=True))
     return ctx.cache["surface_neighbours"]
 
 
+def requested(ctx: StepContext, name: str) -> dict[str, torch.Tensor]:
+    """The field at the points term ``name`` asked for this step (its ``request``), from the
+    step's shared call when one was made (:func:`surface_neighbours`), else evaluated now."""
+    answers = ctx.cache.setdefault("answers", {})
+    if name not in answers:
+        answers[name] = ctx.field(ctx.cache["requests"][name])
+    return answers[name]
+
+
+def _split(out: dict[str, torch.Tensor], parts: list[torch.Tensor]) -> list[tuple[torch.Tensor, ...]]:
+    """Per part of ``parts``, the rows of each of ``out``'s values that belong to it."""
+    sizes = [x.shape[0] for x in parts]
+    return list(zip(*(v.split(sizes) for v in out.values()), strict=True))
+
+
 class LossTerm(Protocol):
-    """One weighted loss; returns a scalar tensor (with gradient) or None to skip the step."""
+    """One weighted loss; returns a scalar tensor (with gradient) or None to skip the step.
+
+    A term may also have ``request(ctx) -> (P, 3) points or None``, called before the step's
+    terms run: the field at those points comes with the step's shared field call, and the term
+    reads it with :func:`requested`.
+    """
 
     name: str
 
@@ -372,9 +396,12 @@ def optimize_field(
             opt.zero_grad(set_to_none=True)
             total = None
             record: dict[str, torch.Tensor] = {}
-            for term in terms:
-                if not schedule.active(kinds.get(term.name, term.name), step):
-                    continue
+            active = [t for t in terms if schedule.active(kinds.get(t.name, t.name), step)]
+            for term in active:
+                points = term.request(ctx) if hasattr(term, "request") else None
+                if points is not None:
+                    ctx.cache.setdefault("requests", {})[term.name] = points
+            for term in active:
                 value = term(ctx)
                 if value is None:
                     continue

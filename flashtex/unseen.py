@@ -36,6 +36,7 @@ import torch
 from . import draws
 from .cameras import Cameras
 from .checks import check_range, check_shape
+from .optimize import requested
 from .render import RenderMesh, Surface, surface
 from .sampling import SurfaceSampler
 
@@ -167,8 +168,10 @@ class UnseenFillTerm:
     seen points ``q(p)``; a :class:`flashtex.optimize.LossTerm` of kind ``"fill"``.
 
     The pairs are made on first use (:func:`unseen_pairs`, for the run's mesh, at its resolution
-    and on its device, from its generator). None (the step skips it) when ``weight`` is 0 or the
-    views see the whole surface.
+    and on its device, from its generator). The step's points are asked for before the step
+    (:meth:`request`), so they ride on its shared field call
+    (:func:`flashtex.optimize.surface_neighbours`). None (the step skips it) when ``weight`` is 0
+    or the views see the whole surface.
 
     Args:
         cameras: the N reference cameras (as the references were made, unjittered).
@@ -210,7 +213,9 @@ class UnseenFillTerm:
             self._pairs[key] = pairs
         return self._pairs[key]
 
-    def __call__(self, ctx) -> torch.Tensor | None:
+    def request(self, ctx) -> torch.Tensor | None:
+        """(2 batch, 3) this step's unseen points, then their partners, drawn from the run's
+        generator; None (the step skips the term) when ``weight`` is 0 or nothing is unseen."""
         if self.weight <= 0:
             return None
         pairs = self.pairs(ctx)
@@ -218,7 +223,15 @@ class UnseenFillTerm:
             return None
         pick = (draws.rand((self.batch,), ctx.generator) * len(pairs)).long().clamp(max=len(pairs) - 1)
         pick = pick.to(pairs.unseen.device)
-        out = ctx.field(torch.cat([pairs.unseen[pick], pairs.partner[pick]]))
+        return torch.cat([pairs.unseen[pick], pairs.partner[pick]])
+
+    def __call__(self, ctx) -> torch.Tensor | None:
+        if self.name not in ctx.cache.get("requests", {}):
+            points = self.request(ctx)  # called on its own, outside optimize_field
+            if points is None:
+                return None
+            ctx.cache.setdefault("requests", {})[self.name] = points
+        out = requested(ctx, self.name)
         loss = 0.0
         for key in FILL_KEYS:
             at_p, at_q = out[key].chunk(2)

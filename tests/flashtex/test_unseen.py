@@ -6,8 +6,17 @@ from flashtex.demo import reference_views
 from flashtex.environments import studio_environment
 from flashtex.envlight import EnvironmentLight
 from flashtex.hashgrid import HashGridConfig, HashGridField
-from flashtex.optimize import OptimizeConfig, ReconstructionTerm, Schedule, StepContext, optimize_field
+from flashtex.optimize import (
+    AlbedoSmoothnessTerm,
+    OptimizeConfig,
+    ReconstructionTerm,
+    Schedule,
+    StepContext,
+    optimize_field,
+    surface_neighbours,
+)
 from flashtex.render import RenderMesh, surface
+from flashtex.sampling import SurfaceSampler
 from flashtex.unseen import UnseenFillTerm, nearest_points, pixels_showing, unseen_pairs
 
 RED, GREEN = (0.8, 0.1, 0.1), (0.1, 0.7, 0.2)
@@ -132,3 +141,34 @@ def test_fill_runs_every_step_alone_and_only_in_the_warm_up_with_sds():
     assert all(Schedule(warmup=2).active("fill", i) for i in range(6))
     s = Schedule(warmup=2, alternate=True)
     assert [s.active("fill", i) for i in range(5)] == [True, True, False, False, False]
+
+
+def test_fill_points_ride_on_the_step_shared_field_call(screen):
+    """One field call a step for the regulariser's points and the fill's (a hash grid's backward
+    costs about as much for 16k points as for 100k), with the same loss as a call of its own."""
+    mesh, cams = screen
+
+    class Counting(torch.nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.inner, self.calls = HashGridField(HashGridConfig(levels=4, log2_table_size=12)), 0
+
+        def forward(self, p):
+            self.calls += 1
+            return self.inner(p)
+
+    field = Counting()
+    cfg = OptimizeConfig(iterations=3, resolution=32, reg_points=256)
+    result = optimize_field(
+        field, mesh, [AlbedoSmoothnessTerm(mesh), UnseenFillTerm(cams, 10.0, pool=1024)], cfg
+    )
+    assert result.field.calls == 3 and all(set(r) == {"reg", "fill"} for r in result.losses)
+    # The shared call's answer is the field at the requested points.
+    term = UnseenFillTerm(cams, 10.0, pool=1024)
+    ctx = StepContext(0, field.inner, mesh, cfg, torch.Generator().manual_seed(0))
+    ctx.cache["requests"] = {"fill": term.request(ctx)}
+    surface_neighbours(ctx, SurfaceSampler(mesh.v_pos, mesh.t_pos_idx))
+    shared = term(ctx)
+    alone = StepContext(0, field.inner, mesh, cfg, torch.Generator())
+    alone.cache["requests"] = {"fill": ctx.cache["requests"]["fill"]}
+    assert torch.allclose(shared, term(alone), rtol=1e-5, atol=1e-7)
