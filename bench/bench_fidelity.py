@@ -174,6 +174,9 @@ def main() -> None:
     ap.add_argument(
         "--seed", type=int, default=0, help="--blender: seed of stage 2's draws (jitter, regulariser points)"
     )
+    ap.add_argument(
+        "--fill", type=float, default=None, help="--blender: weight of the unseen fill (default: the pack's)"
+    )
     args = ap.parse_args()
     if args.blender:
         import blender_fidelity
@@ -193,6 +196,7 @@ def main() -> None:
             args.jitter,
             d.pixel_jitter if args.pixel_jitter is None else args.pixel_jitter,
             args.seed,
+            d.lambda_fill if args.fill is None else args.fill,
         )
         blender_fidelity.print_table(blender_fidelity.run(settings, back_project), settings)
         return

@@ -64,6 +64,7 @@ class Settings:
     jitter_deg: float = 0.0  # OptimizeConfig.jitter_deg, as the reference-images workflow has it
     pixel_jitter: float = 1.0  # OptimizeConfig.pixel_jitter
     seed: int = 0  # OptimizeConfig.seed
+    fill: float = 10.0  # OptimizeConfig.lambda_fill
 
 
 def hard_surface_mesh() -> Mesh:
@@ -93,12 +94,30 @@ def chain_mesh() -> Mesh:
     return benchmark_cases()[1][0]
 
 
+class LinkMaterials:
+    """One material per link of :func:`chain_mesh` (links centred on x = -0.55, 0, 0.55 in
+    normalised space): red metal, white paint, red metal, roughness 0.4. Unlike the checker,
+    whose cell walls cut through the links' insides, what no view sees here is the material of
+    the surface round it, as on real multi-part assets."""
+
+    def __call__(self, p: torch.Tensor) -> dict[str, torch.Tensor]:
+        # The middle link ends at |x| = 0.2731, the outer ones start at 0.2744.
+        metal = (p[:, :1].abs() > 0.2737).to(p.dtype)
+        albedo = metal * p.new_tensor([0.8, 0.1, 0.1]) + (1 - metal) * p.new_tensor([0.9, 0.9, 0.8])
+        normal = torch.zeros_like(p)
+        normal[:, 2] = 1.0
+        rough = 0.4 * torch.ones_like(metal)
+        return {"albedo": albedo, "roughness": rough, "metallic": 0.9 * metal, "normal": normal}
+
+
 def assets() -> list[tuple[Mesh, ProceduralField]]:
-    """The assets in normalised space (``to_world`` = identity), where the cameras are."""
+    """The assets in normalised space (``to_world`` = identity), where the cameras are; the chain
+    with part-wise materials (``chain-links``) runs only when asked for by name."""
     cases = [
         (hard_surface_mesh(), ProceduralField("checker", 2.5, roughness=0.45, metallic=0.0)),
         (vase_mesh(), ProceduralField("stripes", 5.0, roughness=0.35, metallic=0.0)),
         (chain_mesh(), ProceduralField("checker", 3.0, roughness=0.4, metallic=0.9)),
+        (replace(chain_mesh(), name="chain-links"), LinkMaterials()),
     ]
     return [(replace(mesh, to_world=np.eye(4)), truth) for mesh, truth in cases]
 
@@ -184,7 +203,7 @@ def run(settings: Settings, back_project) -> list[dict]:
     refs_cams, held = canonical_cameras(), held_out_cameras(settings.held_out)
     R, rows = settings.resolution, []
     for mesh, truth in assets():
-        if settings.only and mesh.name != settings.only:
+        if mesh.name != settings.only and (settings.only or mesh.name == "chain-links"):
             continue
         t0 = time.perf_counter()
         name = mesh.name
@@ -210,6 +229,7 @@ def run(settings: Settings, back_project) -> list[dict]:
                 jitter_deg=settings.jitter_deg,
                 pixel_jitter=settings.pixel_jitter,
                 seed=settings.seed,
+                lambda_fill=settings.fill,
             ),
             warmup=settings.iterations,
         )
@@ -243,7 +263,7 @@ def print_table(rows: list[dict], settings: Settings) -> None:
         f"\nBlender Cycles ({settings.samples} spp, denoised) at {settings.held_out} held-out views, "
         f"{settings.resolution}^2; stage 2: {settings.iterations} iterations; maps {settings.texture}^2; "
         f"occlusion {'on' if settings.occlusion else 'off'}; jitter {settings.jitter_deg:g} deg, "
-        f"{settings.pixel_jitter:g} px; seed {settings.seed}"
+        f"{settings.pixel_jitter:g} px; fill {settings.fill:g}; seed {settings.seed}"
     )
     print("masked PSNR (dB, display sRGB) against Cycles' render of the ground-truth GLB")
     print(
