@@ -174,6 +174,8 @@ No diffusion model: stage 2 fits the texture to four views you bring (renders or
 SDSOptimize's `occlusion` is on here: the mesh's own shadows (contact shadows, the light a part hides from its neighbour) are modelled, so a path tracer's or a camera's shadows stay out of the albedo. Set **FlashTex EnvironmentLight** to the light the views were made under; any other lighting in them ends up in the albedo, so flat, even light works best.
 
 `jitter_deg` is 0 here (the views are taken to be exact: renders or photos at these cameras) and `pixel_jitter` 1 fits each whole pixel. For views that do not line up exactly with the mesh (generated, painted over), set `jitter_deg` to 1.
+
+Four views leave parts of most meshes unseen (the underside, the insides of rings): `lambda_fill` paints them like the nearest surface a view sees clearly. Set it to 0 to leave them as the texture starts.
 """
 
 RELIGHT_NOTE = """## FlashTex relight preview
