@@ -21,8 +21,8 @@ sees.
   :class:`flashtex.material_priors.BumpTerm`: a perturbation copied across tangent frames means
   nothing.
 
-Conventions: world space as :mod:`flashtex.cameras`; points (P, 3) float32 on the mesh's device;
-masks (P,) bool. Pools are drawn from the run's CPU generator (:mod:`flashtex.draws`).
+Conventions: world space as :mod:`flashtex.cameras`; points (P, 3) float32 on the mesh's device.
+Pools and batches are drawn from the run's CPU generator (:mod:`flashtex.draws`).
 """
 
 from __future__ import annotations
@@ -99,7 +99,7 @@ def pixels_showing(
     return count.max(0).values
 
 
-def nearest_points(queries: torch.Tensor, candidates: torch.Tensor, chunk: int = 2048) -> torch.Tensor:
+def nearest_points(queries: torch.Tensor, candidates: torch.Tensor, chunk: int = 512) -> torch.Tensor:
     """(Q,) int64 index into ``candidates`` (C, 3) of the one nearest each of ``queries`` (Q, 3),
     by Euclidean distance; at most ``chunk`` x C distances are held at once.
 
@@ -188,7 +188,7 @@ class UnseenFillTerm:
         pool: int = DEFAULT_POOL,
         batch: int = DEFAULT_BATCH,
     ) -> None:
-        if weight < 0:
+        if not weight >= 0:
             raise ValueError(f"the fill weight must be >= 0. Got {weight}")
         check_range("batch", batch, 1, 1 << 20)
         self.cameras, self.weight, self.pool, self.batch = cameras.to("cpu"), float(weight), pool, batch

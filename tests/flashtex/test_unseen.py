@@ -131,8 +131,9 @@ def test_fill_is_skipped_without_weight_or_unseen_surface(screen):
     assert UnseenFillTerm(cams, 10.0, pool=512)(ctx(mesh)) is not None
     card_only = RenderMesh(mesh.v_pos[:4], mesh.t_pos_idx[:2], mesh.v_nrm[:4])
     assert UnseenFillTerm(cams, 10.0, pool=512)(ctx(card_only)) is None
-    with pytest.raises(ValueError, match="fill weight"):
-        UnseenFillTerm(cams, -1.0)
+    for bad in (-1.0, float("nan")):
+        with pytest.raises(ValueError, match="fill weight"):
+            UnseenFillTerm(cams, bad)
     with pytest.raises(ValueError, match="lambda_fill"):
         OptimizeConfig(lambda_fill=-1.0).validate()
 
