@@ -176,6 +176,10 @@ def syncs_of_a_run(scene, device: torch.device, iterations: int) -> Counter:
 # 10th step. Nothing else may read back per step.
 PER_STEP_SITES = {"flashtex/raster.py:_raster_view", "flashtex/stage2.py:_preview"}
 PER_STEP_BUDGET = 2 * 4 + 0.1
+# Once a run, the unseen fill's pairing (flashtex.unseen.unseen_pairs): a render at the 4 views
+# (2 x 4), its sampler's weights, the mesh to the CPU for its part labels, the seen fraction and
+# the labels with clearly seen points.
+FILL_SETUP = 2 * 4 + 8
 
 
 def test_host_reads_per_step_stay_within_the_budget(scene, device):
@@ -184,8 +188,9 @@ def test_host_reads_per_step_stay_within_the_budget(scene, device):
     per_step = {site: n for site, n in per_step.items() if n}
     assert set(per_step) <= PER_STEP_SITES, per_step
     assert sum(per_step.values()) <= PER_STEP_BUDGET, per_step
-    # The set-up reads once per run (mesh check, sampler weights, loss record), not per step.
-    assert sum(short.values()) <= 10 * PER_STEP_BUDGET + 10, short
+    # The set-up reads once per run (mesh check, sampler weights, loss record, the fill's
+    # pairing), not per step.
+    assert sum(short.values()) <= 10 * PER_STEP_BUDGET + 10 + FILL_SETUP, short
 
 
 def test_the_budget_catches_a_per_step_read(scene, monkeypatch):
