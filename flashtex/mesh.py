@@ -278,29 +278,6 @@ def _smooth_fans(pos_id: np.ndarray, face_n: np.ndarray, cos_limit: float) -> np
     return _components(3 * num_faces, src, dst)
 
 
-def face_parts(v_pos: np.ndarray, t_pos_idx: np.ndarray) -> np.ndarray:
-    """(F,) int64 label of the connected part each triangle belongs to: triangles that share a
-    position (vertices split for UV seams or hard edges count as one) are in one part; labels
-    are arbitrary but equal within a part.
-
-    Example:
-        >>> v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 0, 0], [5, 5, 5], [6, 5, 5], [5, 6, 5]], float)
-        >>> parts = face_parts(v, np.array([[0, 1, 2], [3, 2, 1], [4, 5, 6]]))  # vertex 3 = vertex 1
-        >>> bool(parts[0] == parts[1]), bool(parts[0] != parts[2])
-        (True, True)
-    """
-    check_shape("v_pos", v_pos, ("V", 3))
-    check_shape("t_pos_idx", t_pos_idx, ("F", 3))
-    t_pos_idx = np.asarray(t_pos_idx, np.int64)
-    if len(t_pos_idx) == 0:
-        return np.zeros(0, np.int64)
-    _, welded = weld_indices(np.asarray(v_pos, np.float64), t_pos_idx)
-    src = welded.reshape(-1)
-    dst = np.roll(welded, -1, axis=1).reshape(-1)
-    label = _components(int(welded.max()) + 1, src, dst)
-    return label[welded[:, 0]]
-
-
 def _components(n: int, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     """(n,) int64 connected-component label (its smallest node) of the graph with edges src-dst."""
     label = np.arange(n, dtype=np.int64)

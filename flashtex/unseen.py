@@ -13,9 +13,8 @@ sees.
   pixels' footprint: 0 when hidden, 9 in the open.
 * :func:`nearest_points`: the nearest of a set of points, chunked to bound memory.
 * :func:`unseen_pairs`: a pool of random surface points, split into seen and unseen, each unseen
-  one paired with its nearest clearly seen one on the same part of the mesh (Euclidean: the
-  inner face of a ring takes the ring's own outside, not the ring that links it, which may be
-  another material).
+  one paired with its nearest clearly seen one (Euclidean, through the air: the inner face of a
+  ring is paired with the nearest face seen, which may be the ring it links).
 * :class:`UnseenFillTerm`: ``weight * mean |f(p) - sg(f(q))|^2`` over albedo, roughness and
   metallic, for unseen points ``p`` and their partners ``q`` (``sg``: no gradient to ``q``, so
   the seen surface is not pulled towards the unseen one). The tangent-space normal is left to
@@ -37,7 +36,6 @@ import torch
 from . import draws
 from .cameras import Cameras
 from .checks import check_range, check_shape
-from .mesh import face_parts
 from .optimize import requested
 from .render import RenderMesh, Surface, surface
 from .sampling import SurfaceSampler
@@ -142,9 +140,7 @@ def unseen_pairs(
     tolerance_px: float = DEFAULT_TOLERANCE_PX,
 ) -> UnseenPairs:
     """Draw ``pool`` points uniformly over the surface, tell which the N views (rendered at
-    ``size`` x ``size``) see, and pair each unseen one with its nearest clearly seen one on the
-    same connected part of the mesh (:func:`flashtex.mesh.face_parts`), or anywhere when no view
-    sees that part clearly.
+    ``size`` x ``size``) see, and pair each unseen one with its nearest clearly seen one.
 
     Unseen: no pixel of any view shows the point (:func:`pixels_showing` 0). Clearly seen: all 9
     pixels round it in some view do. The points between are neither filled nor copied from: a
@@ -156,24 +152,14 @@ def unseen_pairs(
     check_range("pool", pool, 1, 1 << 22)
     cams = cameras.to(mesh.device)
     sampler = SurfaceSampler(mesh.v_pos, mesh.t_pos_idx)
-    parts = torch.from_numpy(face_parts(mesh.v_pos.cpu().numpy(), mesh.t_pos_idx.cpu().numpy()))
     with torch.no_grad():
-        face, bary = sampler.sample(pool, generator)
-        points, part = sampler.points(face, bary), parts.to(face.device)[face]
+        points = sampler.points(*sampler.sample(pool, generator))
         showing = pixels_showing(points, cams, surface(mesh, cams, size, size, backend), tolerance_px)
-        is_unseen, is_clear = showing == 0, showing == 9
-        unseen, clear = points[is_unseen], points[is_clear]
+        unseen, clear = points[showing == 0], points[showing == 9]
         fraction = float((showing > 0).float().mean())
         if clear.shape[0] == 0:
             return UnseenPairs(unseen[:0], unseen[:0], fraction)
         partner = clear[nearest_points(unseen, clear)]
-        # Within a part where it has clear points: through the air, the inside of a ring is
-        # nearest the ring that links it, which may be another material.
-        unseen_part, clear_part = part[is_unseen], part[is_clear]
-        labels = unseen_part.unique()
-        for label in labels[torch.isin(labels, clear_part)].tolist():  # one read back, not one a part
-            own, mine = clear_part == label, unseen_part == label
-            partner[mine] = clear[own][nearest_points(unseen[mine], clear[own])]
     return UnseenPairs(unseen, partner, fraction)
 
 

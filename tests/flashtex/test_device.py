@@ -177,9 +177,8 @@ def syncs_of_a_run(scene, device: torch.device, iterations: int) -> Counter:
 PER_STEP_SITES = {"flashtex/raster.py:_raster_view", "flashtex/stage2.py:_preview"}
 PER_STEP_BUDGET = 2 * 4 + 0.1
 # Once a run, the unseen fill's pairing (flashtex.unseen.unseen_pairs): a render at the 4 views
-# (2 x 4), its sampler's weights, the mesh to the CPU for its part labels, the seen fraction and
-# the labels with clearly seen points.
-FILL_SETUP = 2 * 4 + 8
+# (2 x 4), its sampler's weights and a few counts.
+FILL_SETUP = 2 * 4 + 4
 
 
 def test_host_reads_per_step_stay_within_the_budget(scene, device):

@@ -100,20 +100,6 @@ def test_unseen_pairs_are_the_hidden_wall_and_its_nearest_seen_points(screen):
     assert (gap <= best + 0.06).all()
 
 
-def test_unseen_pairs_stay_on_their_part():
-    """A card 0.1 in front of the wall: through the air the hidden wall is nearest the card,
-    another part (and here another material); its partners are on the wall round it."""
-    (a, fa), (b, fb) = quad(0.3, -0.9), quad(1.0, -1.0)
-    mesh = RenderMesh(
-        torch.cat([a, b]), torch.cat([fa, fb + 4]), torch.tensor([[0.0, 0, 1]]).expand(8, 3).contiguous()
-    )
-    cams = orbit_cameras([0.0], [0.0], 3.0, 50.0)  # at 256^2 a 3-footprint match is 0.04 < 0.1
-    pairs = unseen_pairs(mesh, cams, 256, torch.Generator().manual_seed(0), pool=4096)
-    assert len(pairs) > 100 and (pairs.unseen[:, 2] < -0.99).all()
-    assert (pairs.partner[:, 2] < -0.99).all()
-    assert ((pairs.partner - pairs.unseen).norm(dim=-1) > 0.1).any()  # farther than the card
-
-
 def test_fill_paints_the_hidden_wall_like_its_seen_surround(screen):
     """Without the fill, the wall behind the card keeps what the hash grid has there; with it,
     it takes the green of the wall round it, not the card's red."""
