@@ -164,12 +164,16 @@ def test_fill_points_ride_on_the_step_shared_field_call(screen):
         field, mesh, [AlbedoSmoothnessTerm(mesh), UnseenFillTerm(cams, 10.0, pool=1024)], cfg
     )
     assert result.field.calls == 3 and all(set(r) == {"reg", "fill"} for r in result.losses)
-    # The shared call's answer is the field at the requested points.
+    # The shared call's answer is the field at the requested points (a field that varies over
+    # space, so answers from other points would give another loss).
+    varied = HashGridField(HashGridConfig(levels=4, log2_table_size=12))
+    with torch.no_grad():
+        varied.encoding.table.normal_(0.0, 1.0, generator=torch.Generator().manual_seed(3))
     term = UnseenFillTerm(cams, 10.0, pool=1024)
-    ctx = StepContext(0, field.inner, mesh, cfg, torch.Generator().manual_seed(0))
+    ctx = StepContext(0, varied, mesh, cfg, torch.Generator().manual_seed(0))
     ctx.cache["requests"] = {"fill": term.request(ctx)}
     surface_neighbours(ctx, SurfaceSampler(mesh.v_pos, mesh.t_pos_idx))
     shared = term(ctx)
-    alone = StepContext(0, field.inner, mesh, cfg, torch.Generator())
+    alone = StepContext(0, varied, mesh, cfg, torch.Generator())
     alone.cache["requests"] = {"fill": ctx.cache["requests"]["fill"]}
-    assert torch.allclose(shared, term(alone), rtol=1e-5, atol=1e-7)
+    assert shared > 1e-3 and torch.allclose(shared, term(alone), rtol=1e-5, atol=1e-7)
