@@ -122,7 +122,8 @@ def surface_neighbours(ctx: StepContext, sampler: SurfaceSampler) -> tuple[dict,
         asked = ctx.cache.get("requests", {})
         parts = [p, q, *asked.values()]
         out = ctx.field(torch.cat(parts))
-        pieces = [{k: v for k, v in zip(out, chunk, strict=True)} for chunk in _split(out, parts)]
+        split = {k: v.split([x.shape[0] for x in parts]) for k, v in out.items()}
+        pieces = [{k: split[k][i] for k in split} for i in range(len(parts))]
         ctx.cache["surface_neighbours"] = (pieces[0], pieces[1])
         ctx.cache["answers"] = dict(zip(asked, pieces[2:], strict=True))
     return ctx.cache["surface_neighbours"]
@@ -135,12 +136,6 @@ def requested(ctx: StepContext, name: str) -> dict[str, torch.Tensor]:
     if name not in answers:
         answers[name] = ctx.field(ctx.cache["requests"][name])
     return answers[name]
-
-
-def _split(out: dict[str, torch.Tensor], parts: list[torch.Tensor]) -> list[tuple[torch.Tensor, ...]]:
-    """Per part of ``parts``, the rows of each of ``out``'s values that belong to it."""
-    sizes = [x.shape[0] for x in parts]
-    return list(zip(*(v.split(sizes) for v in out.values()), strict=True))
 
 
 class LossTerm(Protocol):
