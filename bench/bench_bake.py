@@ -23,12 +23,12 @@ import trimesh
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from flashtex.bake import BakedMesh, bake_field, fill_gutters, surface_points  # noqa: E402
-from flashtex.gltf import write_glb  # noqa: E402
-from flashtex.mesh import load_mesh  # noqa: E402
-from flashtex.procedural import ProceduralField  # noqa: E402
-from flashtex.unwrap import unwrap_uv  # noqa: E402
-from flashtex.uv_raster import rasterize_uv  # noqa: E402
+from flashtex.mesh.load import load_mesh
+from flashtex.mesh.unwrap import unwrap_uv
+from flashtex.texture.bake import BakedMesh, bake_field, fill_gutters, surface_points
+from flashtex.texture.gltf import write_glb
+from flashtex.texture.procedural import ProceduralField
+from flashtex.texture.uv_raster import rasterize_uv
 
 PLAIN_XATLAS = """
 import sys, time, numpy as np, trimesh, xatlas

@@ -1,4 +1,4 @@
-"""Measure the peak memory of the steps :mod:`flashtex.budget` estimates, beside its estimates.
+"""Measure the peak memory of the steps :mod:`flashtex.core.budget` estimates, beside its estimates.
 
 Each case runs in a fresh child process (peak RSS is a high-water mark: one process per case)
 after a small warm-up run of the same code, so imports and one-time tables are not counted; the
@@ -28,7 +28,7 @@ import json, resource, sys, tempfile
 sys.path.insert(0, {repo!r})
 import torch, trimesh
 from flashtex import budget
-from flashtex.mesh import load_mesh
+from flashtex.mesh.load import load_mesh
 
 def peak():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
@@ -49,10 +49,10 @@ if kind == "load":
     faces = load_mesh(path, max_faces=10**8).num_faces
     measured, estimate = peak() - base, budget.mesh_load_bytes(faces)
 else:
-    from flashtex.cameras import orbit_cameras
-    from flashtex.environments import default_light
-    from flashtex.procedural import ProceduralField
-    from flashtex.render import RenderMesh, render_light_condition
+    from flashtex.render.cameras import orbit_cameras
+    from flashtex.light.builtin import default_light
+    from flashtex.texture.procedural import ProceduralField
+    from flashtex.render.gbuffer import RenderMesh, render_light_condition
     mesh = load_mesh(ball)
     light = default_light()
     field = ProceduralField("checker")
@@ -64,25 +64,25 @@ else:
         render_light_condition(rm, cams, light, n, n)
         measured, estimate = peak() - base, budget.condition_bytes(k, n)
     elif kind == "turntable":
-        from flashtex.turntable import render_turntable
+        from flashtex.render.turntable import render_turntable
         rm = RenderMesh.from_mesh(mesh)
         render_turntable(rm, light, field=field, frames=1, size=64)
         base = now()
         render_turntable(rm, light, field=field, frames=k, size=n, supersample=2)
         measured, estimate = peak() - base, budget.turntable_bytes(k, n, 2)
     elif kind == "bake":
-        from flashtex.bake import bake_field, ensure_uv
+        from flashtex.texture.bake import bake_field, ensure_uv
         m = ensure_uv(mesh, resolution=n)
         bake_field(m, field, resolution=512)
         base = now()
         bake_field(m, field, resolution=n)
         measured, estimate = peak() - base, budget.bake_bytes(n)
     elif kind == "train":
-        from flashtex.bake import ensure_uv
-        from flashtex.cameras import canonical_cameras
-        from flashtex.hashgrid import HashGridConfig, HashGridField
-        from flashtex.optimize import OptimizeConfig
-        from flashtex.stage2 import train_texture
+        from flashtex.texture.bake import ensure_uv
+        from flashtex.render.cameras import canonical_cameras
+        from flashtex.texture.hashgrid import HashGridConfig, HashGridField
+        from flashtex.stage2.loop import OptimizeConfig
+        from flashtex.stage2.train import train_texture
         m = ensure_uv(mesh, resolution=512)
         refs = torch.rand(4, n, n, 3)
         grid = HashGridField(HashGridConfig(levels=8, log2_table_size=14))
@@ -120,7 +120,7 @@ def main() -> None:
     if args.quick:
         cases = [c for c in cases if c[1] <= 512 or c[0] in ("bake", "load")][:6]
     print(f"{'case':<22}{'measured':>12}{'estimate':>12}{'ratio':>8}")
-    from flashtex.budget import format_bytes
+    from flashtex.core.budget import format_bytes
 
     for kind, n, k in cases:
         r = run_case(kind, n, k)

@@ -1,7 +1,7 @@
-"""Benchmark: what the fill of unseen surface (flashtex.unseen) costs a reference-only run.
+"""Benchmark: what the fill of unseen surface (flashtex.stage2.fill) costs a reference-only run.
 
 On the benchmark chain (three linked rings: 13 % of its surface no canonical view sees), it times
-the one-off pairing (:func:`flashtex.unseen.unseen_pairs`: the pool's visibility and nearest
+the one-off pairing (:func:`flashtex.stage2.fill.unseen_pairs`: the pool's visibility and nearest
 neighbours) and stage-2 runs (``train_texture``) with ``lambda_fill`` 0 and 10, the two
 interleaved ``--repeats`` times, so both see the same machine load. Reports the median first
 step (the fill makes its pairs there) and the median of the later steps, with their ratio.
@@ -21,18 +21,18 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench_fidelity import benchmark_cases  # noqa: E402
+from fidelity_cases import benchmark_cases  # noqa: E402
 
-from flashtex.bake import ensure_uv  # noqa: E402
-from flashtex.cameras import canonical_cameras  # noqa: E402
 from flashtex.demo import reference_views  # noqa: E402
-from flashtex.environments import studio_environment  # noqa: E402
-from flashtex.envlight import EnvironmentLight  # noqa: E402
-from flashtex.hashgrid import HashGridField  # noqa: E402
-from flashtex.optimize import OptimizeConfig  # noqa: E402
-from flashtex.render import RenderMesh  # noqa: E402
-from flashtex.stage2 import train_texture  # noqa: E402
-from flashtex.unseen import unseen_pairs  # noqa: E402
+from flashtex.light.builtin import studio_environment
+from flashtex.light.prefiltered import EnvironmentLight
+from flashtex.render.cameras import canonical_cameras
+from flashtex.render.gbuffer import RenderMesh
+from flashtex.stage2.config import OptimizeConfig
+from flashtex.stage2.fill import unseen_pairs
+from flashtex.stage2.train import train_texture
+from flashtex.texture.bake import ensure_uv
+from flashtex.texture.hashgrid import HashGridField
 
 
 def main() -> None:

@@ -3,7 +3,7 @@
 The sample vase (6.8k faces), 4 reference views at ``--resolution``, ``--iterations`` steps;
 each setting run ``--repeats`` times, alternating, so both see the same machine load. Prints
 the medians of the whole run's seconds, their ratio, and the one-off set-up on its own (the
-shadow maps and the ratios at the reference views, :class:`flashtex.occlusion.ViewOcclusion`).
+shadow maps and the ratios at the reference views, :class:`flashtex.render.occlusion.ViewOcclusion`).
 
     .venv/bin/python bench/bench_occlusion.py [--resolution 512] [--iterations 20] [--repeats 3]
 """
@@ -21,18 +21,18 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from flashtex.bake import ensure_uv  # noqa: E402
-from flashtex.cameras import canonical_cameras  # noqa: E402
 from flashtex.demo import reference_views  # noqa: E402
-from flashtex.environments import studio_environment  # noqa: E402
-from flashtex.envlight import EnvironmentLight  # noqa: E402
-from flashtex.hashgrid import HashGridField  # noqa: E402
-from flashtex.occlusion import ViewOcclusion  # noqa: E402
-from flashtex.optimize import OptimizeConfig  # noqa: E402
-from flashtex.procedural import ProceduralField  # noqa: E402
-from flashtex.render import RenderMesh  # noqa: E402
-from flashtex.samples import vase_mesh  # noqa: E402
-from flashtex.stage2 import train_texture  # noqa: E402
+from flashtex.light.builtin import studio_environment
+from flashtex.light.prefiltered import EnvironmentLight
+from flashtex.mesh.vase import vase_mesh
+from flashtex.render.cameras import canonical_cameras
+from flashtex.render.gbuffer import RenderMesh
+from flashtex.render.occlusion import ViewOcclusion
+from flashtex.stage2.config import OptimizeConfig
+from flashtex.stage2.train import train_texture
+from flashtex.texture.bake import ensure_uv
+from flashtex.texture.hashgrid import HashGridField
+from flashtex.texture.procedural import ProceduralField
 
 
 def main() -> None:

@@ -22,15 +22,15 @@ import torch.nn.functional as F
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from flashtex.cameras import canonical_cameras  # noqa: E402
-from flashtex.color import linear_to_display  # noqa: E402
-from flashtex.environments import studio_environment  # noqa: E402
-from flashtex.envlight import EnvironmentLight  # noqa: E402
-from flashtex.hashgrid import _PRIMES, HashGridEncoding, HashGridField  # noqa: E402
-from flashtex.optimize import jittered  # noqa: E402
-from flashtex.render import RenderMesh, surface  # noqa: E402
-from flashtex.samples import vase_mesh  # noqa: E402
-from flashtex.shading import perturb_normal, shade  # noqa: E402
+from flashtex.core.color import linear_to_display
+from flashtex.light.builtin import studio_environment
+from flashtex.light.prefiltered import EnvironmentLight
+from flashtex.mesh.vase import vase_mesh
+from flashtex.render.cameras import canonical_cameras
+from flashtex.render.gbuffer import RenderMesh, surface
+from flashtex.render.shading import perturb_normal, shade
+from flashtex.stage2.reconstruction import jittered
+from flashtex.texture.hashgrid import _PRIMES, HashGridEncoding, HashGridField
 
 
 def per_level_loop(enc: HashGridEncoding, points: torch.Tensor) -> torch.Tensor:

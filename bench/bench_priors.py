@@ -20,17 +20,17 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from flashtex.bake import ensure_uv  # noqa: E402
-from flashtex.cameras import canonical_cameras  # noqa: E402
 from flashtex.demo import reference_views  # noqa: E402
-from flashtex.environments import studio_environment  # noqa: E402
-from flashtex.envlight import EnvironmentLight  # noqa: E402
-from flashtex.hashgrid import HashGridField  # noqa: E402
-from flashtex.optimize import OptimizeConfig  # noqa: E402
-from flashtex.procedural import ProceduralField  # noqa: E402
-from flashtex.render import RenderMesh  # noqa: E402
-from flashtex.samples import vase_mesh  # noqa: E402
-from flashtex.stage2 import train_texture  # noqa: E402
+from flashtex.light.builtin import studio_environment
+from flashtex.light.prefiltered import EnvironmentLight
+from flashtex.mesh.vase import vase_mesh
+from flashtex.render.cameras import canonical_cameras
+from flashtex.render.gbuffer import RenderMesh
+from flashtex.stage2.config import OptimizeConfig
+from flashtex.stage2.train import train_texture
+from flashtex.texture.bake import ensure_uv
+from flashtex.texture.hashgrid import HashGridField
+from flashtex.texture.procedural import ProceduralField
 
 
 def main() -> None:

@@ -52,7 +52,8 @@ def measure(jobs: int, repeats: int) -> dict:
     from test_batch import model_free_workflow
 
     from flashtex.client import ray_queue
-    from flashtex.client.batch import Batch, run_batch
+    from flashtex.client.batch import Batch
+    from flashtex.client.local import run_batch
     from flashtex.client.server import PRIVATE_ARGS, ComfyProcess
 
     root = Path(tempfile.mkdtemp(prefix="bench-queue-"))

@@ -22,9 +22,10 @@ import trimesh
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from flashtex.cameras import canonical_cameras  # noqa: E402
-from flashtex.mesh import normalize_mesh  # noqa: E402
-from flashtex.raster import MeshRaycaster, available_backends, rasterize  # noqa: E402
+from flashtex.mesh.normalize import normalize_mesh
+from flashtex.render.cameras import canonical_cameras
+from flashtex.render.raster import available_backends, rasterize
+from flashtex.render.raster_embree import MeshRaycaster
 
 
 def make_mesh(device: str) -> tuple[torch.Tensor, torch.Tensor]:

@@ -20,12 +20,14 @@ import trimesh
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from flashtex.cameras import canonical_cameras  # noqa: E402
-from flashtex.environments import studio_environment  # noqa: E402
-from flashtex.envlight import EnvironmentLight  # noqa: E402
-from flashtex.mesh import Mesh, normalize_mesh  # noqa: E402
-from flashtex.raster import available_backends, rasterize  # noqa: E402
-from flashtex.render import RenderMesh, render_light_condition, surface  # noqa: E402
+from flashtex.light.builtin import studio_environment
+from flashtex.light.prefiltered import EnvironmentLight
+from flashtex.mesh.normalize import normalize_mesh
+from flashtex.mesh.triangle_mesh import Mesh
+from flashtex.render.cameras import canonical_cameras
+from flashtex.render.condition import render_light_condition
+from flashtex.render.gbuffer import RenderMesh, surface
+from flashtex.render.raster import available_backends, rasterize
 
 
 def bench_mesh(faces: int) -> Mesh:

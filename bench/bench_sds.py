@@ -36,14 +36,16 @@ sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 import comfy_inproc  # noqa: E402
 import sd_test_models  # noqa: E402
 
-from flashtex.cameras import canonical_cameras  # noqa: E402
-from flashtex.environments import studio_environment  # noqa: E402
-from flashtex.envlight import EnvironmentLight  # noqa: E402
-from flashtex.hashgrid import HashGridField  # noqa: E402
-from flashtex.optimize import OptimizeConfig, StepContext  # noqa: E402
-from flashtex.render import RenderMesh, render_light_condition  # noqa: E402
-from flashtex.samples import vase_mesh  # noqa: E402
-from flashtex.sds import SDSConfig, SDSTerm  # noqa: E402
+from flashtex.light.builtin import studio_environment  # noqa: E402
+from flashtex.light.prefiltered import EnvironmentLight  # noqa: E402
+from flashtex.mesh.vase import vase_mesh  # noqa: E402
+from flashtex.render.cameras import canonical_cameras  # noqa: E402
+from flashtex.render.condition import render_light_condition  # noqa: E402
+from flashtex.render.gbuffer import RenderMesh  # noqa: E402
+from flashtex.stage2.config import OptimizeConfig  # noqa: E402
+from flashtex.stage2.context import StepContext  # noqa: E402
+from flashtex.stage2.sds import SDSConfig, SDSTerm  # noqa: E402
+from flashtex.texture.hashgrid import HashGridField  # noqa: E402
 
 
 class Timed:

@@ -1,10 +1,11 @@
 """Benchmark: split-sum shading against a Monte Carlo ground truth, plus construction/shading timings.
 
-A unit sphere seen from a camera on +Z (5 units away) is shaded with :func:`flashtex.shading.shade`
-(glTF's BRDF, Sample Viewer style) and with :func:`flashtex.shading.shade_monte_carlo` (brute-force
-``brdf_ggx * radiance * n.l``) under the same environment, for roughness 0.1 ... 1 and metallic 0
-and 1. The Monte Carlo integral weighs the dielectric's diffuse as :func:`shade` does
-(``diffuse_weight="energy"``): these columns measure the split-sum integration. Printed per case:
+A unit sphere seen from a camera on +Z (5 units away) is shaded with
+:func:`flashtex.render.shading.shade` (glTF's BRDF, Sample Viewer style) and with
+:func:`flashtex.render.shading_reference.shade_monte_carlo` (brute-force ``brdf_ggx * radiance *
+n.l``) under the same environment, for roughness 0.1 ... 1 and metallic 0 and 1. The Monte Carlo
+integral weighs the dielectric's diffuse as :func:`shade` does (``diffuse_weight="energy"``): these
+columns measure the split-sum integration. Printed per case:
 
 * ``image``: relative L1 error of the whole sphere image, ``sum |split - mc| / sum |mc|``;
 * ``n.v-wtd``: the same with each pixel weighted by n.v (grazing pixels count less);
@@ -19,7 +20,7 @@ and 1. The Monte Carlo integral weighs the dielectric's diffuse as :func:`shade`
 ``--brightness`` prints the mean of ``shade / shade_condition`` over the sphere for white
 materials: how much the glTF BRDF changes a render against FlashTex's own (the old) shading.
 
-Then (``--timings``) the construction time of an :class:`~flashtex.envlight.EnvironmentLight`
+Then (``--timings``) the construction time of an :class:`~flashtex.light.prefiltered.EnvironmentLight`
 from a 512 x 256 map and of ``shade`` on 1M pixels, forward and forward + backward (medians).
 
     .venv/bin/python bench/bench_shading_accuracy.py [--env studio|outdoor] [--height 64]
@@ -41,9 +42,10 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from flashtex.environments import outdoor_environment, studio_environment  # noqa: E402
-from flashtex.envlight import EnvironmentLight  # noqa: E402
-from flashtex.shading import shade, shade_condition, shade_monte_carlo  # noqa: E402
+from flashtex.light.builtin import outdoor_environment, studio_environment
+from flashtex.light.prefiltered import EnvironmentLight
+from flashtex.render.shading import shade, shade_condition
+from flashtex.render.shading_reference import shade_monte_carlo
 
 ROUGHNESS = (0.1, 0.3, 0.5, 0.7, 1.0)
 METALLIC = (0.0, 1.0)
@@ -90,7 +92,7 @@ def split_sum_errors(
     """Errors of ``shade`` against ``shade_monte_carlo`` on the sphere of :func:`sphere_pixels`.
 
     Args:
-        diffuse_weight: of the Monte Carlo integral (:func:`flashtex.shading.brdf_ggx`).
+        diffuse_weight: of the Monte Carlo integral (:func:`flashtex.render.shading_reference.brdf_ggx`).
 
     Returns:
         ``{"image", "weighted", "normal"}`` relative L1 errors (see the module docstring), and

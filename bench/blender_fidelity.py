@@ -22,30 +22,25 @@ Blender runs in its own environment (``scripts/setup_blender.sh``) through ``ble
 from __future__ import annotations
 
 import json
-import math
 import subprocess
 import tempfile
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
-import torch
-import trimesh
+from fidelity_cases import assets, back_project, display, held_out_cameras, map_errors, masked_psnr
 
-from flashtex.bake import BakedMesh, TextureMaps, bake_field, ensure_uv, maps_from_mesh
-from flashtex.cameras import Cameras, canonical_cameras, orbit_cameras
-from flashtex.color import linear_to_display
-from flashtex.environments import load_environment, studio_environment
-from flashtex.envlight import EnvironmentLight
-from flashtex.gltf import write_glb
-from flashtex.hashgrid import HashGridField
-from flashtex.mesh import Mesh, crease_normals, load_mesh, normalize_mesh
-from flashtex.optimize import OptimizeConfig
-from flashtex.procedural import ProceduralField
-from flashtex.samples import vase_mesh
-from flashtex.stage2 import train_texture
+from flashtex.light.builtin import load_environment, studio_environment
+from flashtex.light.prefiltered import EnvironmentLight
+from flashtex.mesh.load import load_mesh
+from flashtex.render.cameras import Cameras, canonical_cameras
+from flashtex.stage2.config import OptimizeConfig
+from flashtex.stage2.train import train_texture
+from flashtex.texture.bake import BakedMesh, bake_field, ensure_uv, maps_from_mesh
+from flashtex.texture.gltf import write_glb
+from flashtex.texture.hashgrid import HashGridField
 
 REPO = Path(__file__).resolve().parents[1]
 BLENDER_PYTHON = REPO / ".venv-blender" / "bin" / "python"
@@ -65,67 +60,6 @@ class Settings:
     pixel_jitter: float = 1.0  # OptimizeConfig.pixel_jitter
     seed: int = 0  # OptimizeConfig.seed
     fill: float = 10.0  # OptimizeConfig.lambda_fill
-
-
-def hard_surface_mesh() -> Mesh:
-    """Boxes and cylinders with sharp edges (a machined part), each part its own vertices, the
-    normals split at the edges."""
-    base = trimesh.creation.box([1.6, 0.5, 1.0])
-    post = trimesh.creation.cylinder(0.28, 0.9, sections=24)
-    post.apply_transform(trimesh.transformations.rotation_matrix(math.pi / 2, [1, 0, 0]))
-    post.apply_translation([-0.35, 0.65, 0.0])
-    block = trimesh.creation.box([0.5, 0.4, 0.6])
-    block.apply_translation([0.45, 0.45, 0.1])
-    parts = [base, post, block]
-    v = np.concatenate([p.vertices for p in parts])
-    offsets = np.cumsum([0] + [len(p.vertices) for p in parts[:-1]])
-    f = np.concatenate([p.faces + o for p, o in zip(parts, offsets, strict=True)])
-    v, to_world = normalize_mesh(v)
-    # Hard edges in the normals too (a box's corner vertices are shared): split at 30 degrees,
-    # as LoadMesh does for a file without normals. Smooth corner normals would shade the boxes
-    # as blobs, which no hard-surface asset looks like.
-    vmapping, f, v_nrm = crease_normals(v, f, 30.0)
-    return Mesh(v[vmapping].astype(np.float32), f, None, to_world, "hard-surface", v_nrm=v_nrm)
-
-
-def chain_mesh() -> Mesh:
-    from bench_fidelity import benchmark_cases
-
-    return benchmark_cases()[1][0]
-
-
-class LinkMaterials:
-    """One material per link of :func:`chain_mesh` (links centred on x = -0.55, 0, 0.55 in
-    normalised space): red metal, white paint, red metal, roughness 0.4. Unlike the checker,
-    whose cell walls cut through the links' insides, what no view sees here is the material of
-    the surface round it, as on real multi-part assets."""
-
-    def __call__(self, p: torch.Tensor) -> dict[str, torch.Tensor]:
-        # The middle link ends at |x| = 0.2731, the outer ones start at 0.2744.
-        metal = (p[:, :1].abs() > 0.2737).to(p.dtype)
-        albedo = metal * p.new_tensor([0.8, 0.1, 0.1]) + (1 - metal) * p.new_tensor([0.9, 0.9, 0.8])
-        normal = torch.zeros_like(p)
-        normal[:, 2] = 1.0
-        rough = 0.4 * torch.ones_like(metal)
-        return {"albedo": albedo, "roughness": rough, "metallic": 0.9 * metal, "normal": normal}
-
-
-def assets() -> list[tuple[Mesh, ProceduralField]]:
-    """The assets in normalised space (``to_world`` = identity), where the cameras are; the chain
-    with part-wise materials (``chain-links``) runs only when asked for by name."""
-    cases = [
-        (hard_surface_mesh(), ProceduralField("checker", 2.5, roughness=0.45, metallic=0.0)),
-        (vase_mesh(), ProceduralField("stripes", 5.0, roughness=0.35, metallic=0.0)),
-        (chain_mesh(), ProceduralField("checker", 3.0, roughness=0.4, metallic=0.9)),
-        (replace(chain_mesh(), name="chain-links"), LinkMaterials()),
-    ]
-    return [(replace(mesh, to_world=np.eye(4)), truth) for mesh, truth in cases]
-
-
-def held_out_cameras(n: int) -> Cameras:
-    az = [22.5 + 360.0 / n * k for k in range(n)]
-    el = [25.0 if k % 2 == 0 else -10.0 for k in range(n)]
-    return orbit_cameras(az, el, 5.0, 30.0)
 
 
 def write_exr(path: Path, image: np.ndarray) -> None:
@@ -171,27 +105,8 @@ def blender_render(jobs: list[tuple[Path, Path, Cameras, int, str]], samples: in
     return {tag: np.stack([read_exr(str(p)) for p in paths]) for tag, paths in outs.items()}
 
 
-def display(rgba: np.ndarray) -> torch.Tensor:
-    return linear_to_display(torch.from_numpy(np.ascontiguousarray(rgba[..., :3])))
-
-
-def masked_psnr(a: np.ndarray, b: np.ndarray, truth_alpha: np.ndarray) -> float:
-    mask = torch.from_numpy(truth_alpha >= 0.999)
-    mse = ((display(a) - display(b)) ** 2)[mask].mean().item()
-    return 10 * math.log10(1.0 / max(mse, 1e-12))
-
-
-def map_errors(ours: TextureMaps, truth: TextureMaps) -> tuple[float, float, float, float]:
-    """Mean |error| of albedo, roughness, metallic over covered texels, and the mean metallic."""
-    m = truth.coverage.astype(bool) & ours.coverage.astype(bool)
-    return tuple(
-        float(np.abs(getattr(ours, k)[m] - getattr(truth, k)[m]).mean())
-        for k in ("albedo", "roughness", "metallic")
-    ) + (float(ours.metallic[m].mean()),)
-
-
-def run(settings: Settings, back_project) -> list[dict]:
-    """The benchmark; ``back_project(mesh, refs, cams, res, tex)`` is bench_fidelity's baseline."""
+def run(settings: Settings) -> list[dict]:
+    """The benchmark, with :func:`fidelity_cases.back_project` as the baseline."""
     if not BLENDER_PYTHON.exists():
         raise SystemExit("no Blender: run `bash scripts/setup_blender.sh` first (bpy in .venv-blender)")
     work = Path(tempfile.mkdtemp(prefix="flashtex-blender-"))
@@ -200,7 +115,7 @@ def run(settings: Settings, back_project) -> list[dict]:
     write_exr(hdri, env)
     write_exr(turned, np.roll(env, env.shape[1] // 4, axis=1))  # the same light turned 90 degrees
     light = EnvironmentLight(load_environment(hdri))
-    refs_cams, held = canonical_cameras(), held_out_cameras(settings.held_out)
+    refs_cams, held = canonical_cameras(), held_out_cameras(settings.held_out, 25.0)
     R, rows = settings.resolution, []
     for mesh, truth in assets():
         if mesh.name != settings.only and (settings.only or mesh.name == "chain-links"):

@@ -9,7 +9,7 @@ file on the command line::
      "samples": 128}
 
 Cameras are given in glTF axes (+Y up, front +Z), looking at the origin with +Y up, vertical
-field of view ``fov_deg``, as :mod:`flashtex.cameras` defines them; the glTF importer turns the
+field of view ``fov_deg``, as :mod:`flashtex.render.cameras` defines them; the glTF importer turns the
 mesh into Blender's axes (+Z up) and so is each camera. The HDRI is the world's Environment
 Texture, equirectangular, unrotated (Blender's layout: image centre +X). Each output is a linear
 EXR, RGBA, the alpha channel the object's coverage, with the Standard view transform, so pixels

@@ -24,7 +24,8 @@ Parts (sizes of the full check; ``--smoke`` shrinks all of them):
     work; then the relightable workflow at the paper's settings (20 sampling steps, 400 stage-2
     iterations, 4 views at 512^2, 2048^2 bake) with wall time and peak VRAM per node; then the
     depth variant (stage 1 at strength 0.8, CFG 9; SDS renders plain base colour).
-(c) CPU-vs-GPU agreement of the renderer on the vase at 4 x 512^2: face ids, shaded image.
+(c) agreement of the renderer with the CPU torch rasteriser on the vase at 4 x 512^2: face ids,
+    shaded image; on CUDA the same rasteriser (and nvdiffrast), on the CPU Embree.
 
 The table goes to stdout, the figures as JSON to ``--out`` (default ``$OUT/gpu_check.json`` when
 ``OUT`` is set, else bench/out/). Targets (one H100; the paper: 4 min on an A100): relightable run
@@ -56,25 +57,26 @@ sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
 from guidance_stand_in import PoolGuidance  # noqa: E402
 
-import flashtex.optimize as optimize_module  # noqa: E402
-import flashtex.render as render_module  # noqa: E402
-import flashtex.sds as sds_module  # noqa: E402
-from flashtex.bake import BakedMesh, bake_field, ensure_uv  # noqa: E402
-from flashtex.cameras import canonical_cameras  # noqa: E402
-from flashtex.color import linear_to_display  # noqa: E402
-from flashtex.environments import studio_environment  # noqa: E402
-from flashtex.envlight import EnvironmentLight  # noqa: E402
-from flashtex.field import field_on  # noqa: E402
-from flashtex.gltf import write_glb  # noqa: E402
-from flashtex.grid import combine_grid, split_grid  # noqa: E402
-from flashtex.hashgrid import HashGridConfig, HashGridField  # noqa: E402
-from flashtex.mesh import Mesh, load_mesh  # noqa: E402
-from flashtex.optimize import OptimizeConfig, OptimizeResult  # noqa: E402
-from flashtex.raster import available_backends  # noqa: E402
-from flashtex.render import RenderMesh, material_from_field, render_light_condition, shade_surface  # noqa: E402
-from flashtex.samples import vase_mesh  # noqa: E402
-from flashtex.sds import SDSConfig  # noqa: E402
-from flashtex.stage2 import train_texture  # noqa: E402
+from flashtex.core.color import linear_to_display  # noqa: E402
+from flashtex.light.builtin import studio_environment  # noqa: E402
+from flashtex.light.prefiltered import EnvironmentLight  # noqa: E402
+from flashtex.mesh.load import load_mesh  # noqa: E402
+from flashtex.mesh.triangle_mesh import Mesh  # noqa: E402
+from flashtex.mesh.vase import vase_mesh  # noqa: E402
+from flashtex.render.cameras import canonical_cameras  # noqa: E402
+from flashtex.render.condition import render_light_condition  # noqa: E402
+from flashtex.render.gbuffer import RenderMesh, material_from_field, shade_surface, surface  # noqa: E402
+from flashtex.render.raster import available_backends  # noqa: E402
+from flashtex.render.shading import shade  # noqa: E402
+from flashtex.render.sheet import combine_grid, split_grid  # noqa: E402
+from flashtex.stage2.config import OptimizeConfig  # noqa: E402
+from flashtex.stage2.loop import OptimizeResult  # noqa: E402
+from flashtex.stage2.sds import SDSConfig  # noqa: E402
+from flashtex.stage2.train import train_texture  # noqa: E402
+from flashtex.texture.bake import BakedMesh, bake_field, ensure_uv  # noqa: E402
+from flashtex.texture.field import field_on  # noqa: E402
+from flashtex.texture.gltf import write_glb  # noqa: E402
+from flashtex.texture.hashgrid import HashGridConfig, HashGridField  # noqa: E402
 
 FULL = {
     "torus_sections": (224, 224),  # 2 * 224 * 224 = 100,352 faces
@@ -119,42 +121,63 @@ def torus_mesh(major: int, minor: int) -> Mesh:
 
 class PhaseTimer:
     """Times the phases of stage-2 steps by wrapping the library's own functions (each wrapped
-    call synchronises the device before and after: a split, not the loop's real speed)."""
+    call synchronises the device before and after: a split, not the loop's real speed).
+
+    A function is wrapped wherever :mod:`flashtex` holds it (its own module and every module that
+    imported it), found by identity rather than by name, so moving a function cannot make its
+    phase time as zero unnoticed; a phase that never ran in the timed block is an error.
+    """
 
     PHASES = ("visibility", "field", "shading", "backward", "step")
 
     def __init__(self, device: torch.device) -> None:
         self.device = device
         self.seconds = dict.fromkeys(self.PHASES, 0.0)
+        self.calls = dict.fromkeys(self.PHASES, 0)
         self._undo: list = []
 
-    def _wrap(self, owner, name: str, phase: str) -> None:
-        original = getattr(owner, name)
-
+    def _timed(self, original, phase: str):
         def timed(*args, **kwargs):
             sync(self.device)
             t = time.perf_counter()
             out = original(*args, **kwargs)
             sync(self.device)
             self.seconds[phase] += time.perf_counter() - t
+            self.calls[phase] += 1
             return out
 
-        setattr(owner, name, timed)
+        return timed
+
+    def _wrap(self, owner, name: str, phase: str) -> None:
+        original = getattr(owner, name)
+        setattr(owner, name, self._timed(original, phase))
         self._undo.append((owner, name, original))
 
+    def _wrap_function(self, func, phase: str) -> None:
+        holders = [
+            (module, name)
+            for module in list(sys.modules.values())
+            if getattr(module, "__name__", "").startswith("flashtex.")
+            for name, value in list(vars(module).items())
+            if value is func
+        ]
+        for module, name in holders:
+            self._wrap(module, name, phase)
+
     def __enter__(self) -> PhaseTimer:
-        for owner in (optimize_module, sds_module):
-            self._wrap(owner, "surface", "visibility")
+        self._wrap_function(surface, "visibility")
         self._wrap(HashGridField, "forward", "field")
-        for owner in (optimize_module, render_module):
-            self._wrap(owner, "shade", "shading")
+        self._wrap_function(shade, "shading")
         self._wrap(torch.Tensor, "backward", "backward")
         self._wrap(torch.optim.Adam, "step", "step")
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, exc_type, *exc) -> None:
         for owner, name, original in reversed(self._undo):
             setattr(owner, name, original)
+        never = [phase for phase, n in self.calls.items() if n == 0]
+        if exc_type is None and never:
+            raise RuntimeError(f"PhaseTimer: no call timed for {never}: did a timed function move?")
 
 
 def library_run(mesh: Mesh, device: torch.device, iterations: int, size: dict, light) -> OptimizeResult:
@@ -290,8 +313,8 @@ def sds_split(models, size: dict, device: torch.device, log) -> dict:
     import sd_test_models
     from comfy_inproc import guidance_module
 
-    from flashtex.optimize import StepContext
-    from flashtex.sds import SDSTerm
+    from flashtex.stage2.context import StepContext
+    from flashtex.stage2.sds import SDSTerm
 
     g = guidance_module()
     model, control_net, vae = models
@@ -372,19 +395,24 @@ def part_b(size: dict, smoke: bool, device: torch.device, figures: dict, log) ->
         figures["b_depth"] = workflow(models, "depth", size, device, folder, log)
 
 
+def compared_backends(device: torch.device) -> list[str]:
+    """The renderers part (c) compares with the torch rasteriser on the CPU: on CUDA the same
+    rasteriser there (and nvdiffrast when it imports); on the CPU Embree, a renderer of its own
+    (comparing the CPU torch rasteriser with itself would prove nothing)."""
+    if device.type == "cuda":
+        return ["torch"] + (["nvdiffrast"] if "nvdiffrast" in available_backends() else [])
+    return ["embree"] if "embree" in available_backends() else []
+
+
 def part_c(device: torch.device, res: int, figures: dict, log) -> None:
     mesh = RenderMesh.from_mesh(ensure_uv(vase_mesh(), "auto", 1024))
     light = EnvironmentLight(studio_environment())
     field = HashGridField(HashGridConfig(seed=3))
     cams = canonical_cameras()
     out = {}
-    backends = ["torch"] + (
-        ["nvdiffrast"] if device.type == "cuda" and "nvdiffrast" in available_backends() else []
-    )
+    backends = compared_backends(device)
 
     def shaded(m, lt, backend):
-        from flashtex.render import surface
-
         with torch.no_grad():
             surf = surface(m, cams, res, res, backend)
             material = material_from_field(field_on(field, m.device), surf)
@@ -402,7 +430,7 @@ def part_c(device: torch.device, res: int, figures: dict, log) -> None:
             "p999_abs_diff": float(torch.quantile(diff.flatten().float(), 0.999)),
         }
     figures["c_agreement"] = out
-    log(f"(c) renderer CPU vs {device.type}: {out}")
+    log(f"(c) renderer, CPU torch vs {backends} on {device.type}: {out}")
 
 
 def table(figures: dict, device: torch.device) -> str:
@@ -552,7 +580,7 @@ def missing(figures: dict, device: torch.device, parts: str = "abc") -> list[str
         if device.type == "cuda":
             want += ["b_relightable.peak_vram_gib", "b_depth.peak_vram_gib"]
     if "c" in parts:
-        want += ["c_agreement.torch"]
+        want += [f"c_agreement.{backend}" for backend in compared_backends(device)]
     gaps = []
     for name in want:
         key, field = name.split(".")

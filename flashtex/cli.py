@@ -12,13 +12,13 @@ import os
 import sys
 
 from .client.cli import add_queue, add_texture
-from .mesh_header import MESH_EXTENSIONS
+from .mesh.header import MESH_EXTENSIONS
 
 
 def _demo(args: argparse.Namespace) -> int:
+    from .core.devices import concrete
     from .demo import run_demo
-    from .devices import concrete
-    from .mesh import load_mesh
+    from .mesh.load import load_mesh
 
     try:
         concrete(args.device)

@@ -12,20 +12,20 @@ from collections.abc import Callable
 
 import torch
 
-from .bake import BakedMesh, bake_field, ensure_uv
-from .cameras import canonical_cameras
-from .color import linear_to_display
-from .environments import default_light, outdoor_environment
-from .envlight import EnvironmentLight
-from .gltf import write_glb
-from .hashgrid import HashGridConfig, HashGridField
-from .mesh import Mesh
-from .optimize import OptimizeConfig
-from .procedural import ProceduralField
-from .render import RenderMesh, material_from_field, material_from_maps, shade_surface, surface
-from .samples import vase_mesh
-from .stage2 import train_texture
-from .turntable import render_turntable
+from .core.color import linear_to_display
+from .light.builtin import default_light, outdoor_environment
+from .light.prefiltered import EnvironmentLight
+from .mesh.triangle_mesh import Mesh
+from .mesh.vase import vase_mesh
+from .render.cameras import canonical_cameras
+from .render.gbuffer import RenderMesh, material_from_field, material_from_maps, shade_surface, surface
+from .render.turntable import render_turntable
+from .stage2.config import OptimizeConfig
+from .stage2.train import train_texture
+from .texture.bake import BakedMesh, bake_field, ensure_uv
+from .texture.gltf import write_glb
+from .texture.hashgrid import HashGridConfig, HashGridField
+from .texture.procedural import ProceduralField
 
 
 def reference_views(mesh: RenderMesh, field, cameras, light, resolution: int) -> torch.Tensor:

@@ -20,7 +20,7 @@ def input_file_digest(name: str) -> str:
     Used as ``fingerprint_inputs`` so an edited file re-executes the node."""
     import folder_paths
 
-    from ..flashtex.paths import file_digest, resolve_inside
+    from ..flashtex.core.paths import file_digest, resolve_inside
 
     try:
         return file_digest(resolve_inside(folder_paths.get_input_directory(), name))

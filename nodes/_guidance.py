@@ -1,5 +1,5 @@
 """The one place that touches ComfyUI's sampler and ControlNet internals: SDS guidance from a
-MODEL, CONDITIONING, VAE and an optional ControlNet (the :class:`flashtex.sds.Guidance` protocol).
+MODEL, CONDITIONING, VAE and an optional ControlNet (the :class:`flashtex.stage2.sds.Guidance` protocol).
 
 Noise predictions go through ``comfy.samplers.CFGGuider`` with a one-call ``KSAMPLER``: the
 guider loads the models through ComfyUI's model management (so ``--lowvram``/``--cpu`` apply),
@@ -29,7 +29,7 @@ DECODER_PARTS = ("decoder", "post_quant_conv", "taesd_decoder")
 @dataclass
 class SDSControl:
     """What LightControlNetApply hands SDSOptimize: the ControlNet, what its image shows
-    (:data:`flashtex.render.CONDITION_MODES`) and the control objects it attached to the stage-1
+    (:data:`flashtex.render.condition.CONDITION_MODES`) and the control objects it attached to the stage-1
     conditioning (SDSOptimize replaces those with its own, re-rendered every step)."""
 
     control_net: object

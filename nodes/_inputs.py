@@ -53,7 +53,7 @@ def _float_ranges(node: type) -> tuple[str, tuple[tuple[str, float, float], ...]
 def check_memory(device, task: str, work: int, kept: int, lower: str) -> None:
     """Refuse ``task`` before it allocates when it cannot fit: ``work`` bytes at its peak on
     ``device`` (results included), and ``kept`` bytes of results moved to RAM after (counted
-    apart only when ``device`` is a GPU). :mod:`flashtex.budget` makes the estimates.
+    apart only when ``device`` is a GPU). :mod:`flashtex.core.budget` makes the estimates.
 
     Free memory is ComfyUI's figure for the device, after ComfyUI unloaded the models it can, and
     at most ``FLASHTEX_MEMORY_BUDGET`` (e.g. ``16GiB``) when that is set.
@@ -61,7 +61,7 @@ def check_memory(device, task: str, work: int, kept: int, lower: str) -> None:
     import comfy.model_management as mm
     import torch
 
-    from ..flashtex.budget import check_fits
+    from ..flashtex.core.budget import check_fits
 
     device, host = torch.device(device), torch.device("cpu")
     needs = [(host, max(work, kept))] if device.type == "cpu" else [(device, work), (host, kept)]
@@ -75,7 +75,7 @@ def check_memory(device, task: str, work: int, kept: int, lower: str) -> None:
 def _free_memory(device) -> int:
     import comfy.model_management as mm
 
-    from ..flashtex.budget import parse_bytes
+    from ..flashtex.core.budget import parse_bytes
 
     free = int(mm.get_free_memory(device))
     cap = os.environ.get("FLASHTEX_MEMORY_BUDGET", "").strip()

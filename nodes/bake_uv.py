@@ -5,8 +5,8 @@ from __future__ import annotations
 import torch
 from comfy_api.latest import io
 
-from ..flashtex.bake import UNWRAP_MODES, BakedMesh, bake_field, ensure_uv
-from ..flashtex.budget import bake_bytes
+from ..flashtex.core.budget import bake_bytes
+from ..flashtex.texture.bake import UNWRAP_MODES, BakedMesh, bake_field, ensure_uv
 from ._common import BAKED, CATEGORY, MESH, TEXTURE, node_errors, progress, work_device
 from ._inputs import check_memory
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import folder_paths
 from comfy_api.latest import io
 
-from ..flashtex.environments import load_environment, outdoor_environment, studio_environment
-from ..flashtex.envlight import EnvironmentLight
-from ..flashtex.paths import list_files, resolve_inside
+from ..flashtex.core.paths import list_files, resolve_inside
+from ..flashtex.light.builtin import load_environment, outdoor_environment, studio_environment
+from ..flashtex.light.prefiltered import EnvironmentLight
 from ._common import CATEGORY, LIGHT, input_file_digest, node_errors
 from ._inputs import finite_numbers
 

@@ -8,7 +8,7 @@ import folder_paths
 import torch
 from comfy_api.latest import io
 
-from ..flashtex.gltf import encode_maps, write_glb
+from ..flashtex.texture.gltf import encode_maps, write_glb
 from ._common import BAKED, CATEGORY, node_errors
 
 NAME = "FlashTex ExportGLB"

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from comfy_api.latest import io
 
-from ..flashtex.grid import combine_grid, split_grid
+from ..flashtex.render.sheet import combine_grid, split_grid
 from ._common import CATEGORY, node_errors
 
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import torch
 from comfy_api.latest import io
 
-from ..flashtex.hashgrid import HashGridConfig, HashGridField
-from ..flashtex.texture_init import fit_albedo, has_colours
+from ..flashtex.stage2.init_from_colors import fit_albedo, has_colours
+from ..flashtex.texture.hashgrid import HashGridConfig, HashGridField
 from ._common import CATEGORY, MESH, TEXTURE, keep_device, node_errors, progress, work_device
 from ._inputs import finite_numbers
 

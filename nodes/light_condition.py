@@ -4,11 +4,12 @@ from __future__ import annotations
 
 from comfy_api.latest import io
 
-from ..flashtex.budget import condition_bytes, images_bytes
-from ..flashtex.cameras import canonical_cameras
-from ..flashtex.environments import default_light
-from ..flashtex.grid import combine_grid
-from ..flashtex.render import CONDITION_MODES, RenderMesh, render_light_condition
+from ..flashtex.core.budget import condition_bytes, images_bytes
+from ..flashtex.light.builtin import default_light
+from ..flashtex.render.cameras import canonical_cameras
+from ..flashtex.render.condition import CONDITION_MODES, render_light_condition
+from ..flashtex.render.gbuffer import RenderMesh
+from ..flashtex.render.sheet import combine_grid
 from ._common import CATEGORY, LIGHT, MESH, VIEWS, keep_device, node_errors, work_device
 from ._inputs import check_memory
 

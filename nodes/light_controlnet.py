@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from comfy_api.latest import io
 
-from ..flashtex.render import CONDITION_MODES
+from ..flashtex.render.condition import CONDITION_MODES
 from ._common import CATEGORY, CONTROL, node_errors
 from ._guidance import SDSControl, apply_controlnet
 from ._inputs import finite_numbers

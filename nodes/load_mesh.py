@@ -7,10 +7,11 @@ import os
 import folder_paths
 from comfy_api.latest import io
 
-from ..flashtex.budget import mesh_load_bytes
-from ..flashtex.mesh import MESH_EXTENSIONS, UP_AXES, load_mesh
-from ..flashtex.mesh_header import count_faces
-from ..flashtex.paths import list_files, resolve_inside
+from ..flashtex.core.budget import mesh_load_bytes
+from ..flashtex.core.paths import list_files, resolve_inside
+from ..flashtex.mesh.header import MESH_EXTENSIONS, count_faces
+from ..flashtex.mesh.load import load_mesh
+from ..flashtex.mesh.normalize import UP_AXES
 from ._common import CATEGORY, MESH, input_file_digest, node_errors
 from ._inputs import check_memory, finite_numbers
 

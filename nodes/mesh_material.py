@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from comfy_api.latest import io
 
-from ..flashtex.bake import maps_from_mesh
+from ..flashtex.texture.bake import maps_from_mesh
 from ._common import BAKED, CATEGORY, MESH, node_errors, work_device
 
 NAME = "FlashTex MeshMaterial"

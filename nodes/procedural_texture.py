@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from comfy_api.latest import io
 
-from ..flashtex.procedural import PATTERNS, ProceduralField
+from ..flashtex.texture.procedural import PATTERNS, ProceduralField
 from ._common import CATEGORY, TEXTURE
 from ._inputs import finite_numbers
 

@@ -11,12 +11,13 @@ import comfy.utils
 import torch
 from comfy_api.latest import io
 
-from ..flashtex.bake import ensure_uv
-from ..flashtex.budget import occlusion_bytes, train_bytes
-from ..flashtex.optimize import OptimizeConfig, Schedule
-from ..flashtex.preview import to_pil
-from ..flashtex.sds import SDSConfig, view_prompts
-from ..flashtex.stage2 import train_texture
+from ..flashtex.core.budget import occlusion_bytes, train_bytes
+from ..flashtex.core.preview import to_pil
+from ..flashtex.stage2.config import OptimizeConfig
+from ..flashtex.stage2.schedule import Schedule
+from ..flashtex.stage2.sds import SDSConfig, view_prompts
+from ..flashtex.stage2.train import train_texture
+from ..flashtex.texture.bake import ensure_uv
 from ._common import CATEGORY, CONTROL, LIGHT, MESH, TEXTURE, VIEWS, keep_device, node_errors, work_device
 from ._guidance import ComfyGuidance
 from ._inputs import check_memory, finite_numbers

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from comfy_api.latest import io
 
-from ..flashtex.budget import images_bytes, turntable_bytes
-from ..flashtex.environments import default_light
-from ..flashtex.render import RenderMesh
-from ..flashtex.turntable import ORBITS, render_turntable
+from ..flashtex.core.budget import images_bytes, turntable_bytes
+from ..flashtex.light.builtin import default_light
+from ..flashtex.render.gbuffer import RenderMesh
+from ..flashtex.render.turntable import ORBITS, render_turntable
 from ._common import BAKED, CATEGORY, LIGHT, MESH, TEXTURE, keep_device, node_errors, progress, work_device
 from ._inputs import check_memory, finite_numbers
 

@@ -6,7 +6,7 @@ import math
 
 from comfy_api.latest import io
 
-from ..flashtex.cameras import orbit_cameras
+from ..flashtex.render.cameras import orbit_cameras
 from ._common import CATEGORY, VIEWS, node_errors
 from ._inputs import finite_numbers
 

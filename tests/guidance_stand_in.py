@@ -1,4 +1,4 @@
-"""A stand-in for the diffusion model behind :class:`flashtex.sds.Guidance`, for library tests.
+"""A stand-in for the diffusion model behind :class:`flashtex.stage2.sds.Guidance`, for library tests.
 
 :class:`PoolGuidance` "encodes" by an 8x average pool (4 channels: RGB and luminance) and
 predicts noise that depends on the latents, the time and the control image, all differentiable

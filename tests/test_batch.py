@@ -24,7 +24,7 @@ from gltf_check import validate
 from graphs import bake_uv, export_glb, hash_grid, load_mesh, node
 
 from flashtex.cli import main
-from flashtex.client import batch, texture
+from flashtex.client import local, texture
 
 PROMPTS = ("a wooden chair", "rusty metal")
 
@@ -170,7 +170,7 @@ def test_queue_spreads_jobs_over_two_servers_retries_failures_and_resumes(server
 
     # The full jobs file in-process, no retries: only the failed job runs again.
     lines = []
-    summary = batch.run_batch(
+    summary = local.run_batch(
         files / "jobs.csv", files / "workflow.json", [a.url, b.url], out, retries=0, log=lines.append
     )
     assert (summary.skipped, summary.done, summary.failed) == (4, 0, 1)

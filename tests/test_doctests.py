@@ -1,6 +1,6 @@
 """The docstring examples of every flashtex module, run as one test per module.
 
-Modules are imported by their package name (``flashtex.raster``), as users import them, so the
+Modules are imported by their package name (``flashtex.render.raster``), as users import them, so the
 examples see the same classes as the rest of the library.
 """
 

@@ -32,8 +32,10 @@ def test_smoke_run_on_the_cpu_measures_every_figure(tmp_path):
     for run_name in ("b_relightable", "b_depth"):
         nodes = figures[run_name]["nodes"]
         assert list(nodes)[0] == "LoadMesh" and list(nodes)[-1] == "ExportGLB" and len(nodes) == 10
-    # The same renderer on the same device agrees exactly.
-    assert figures["c_agreement"]["torch"]["face_agreement"] == 1.0
+    # On the CPU, Embree is compared with the torch rasteriser: two renderers, which differ only
+    # at triangle edges (float round-off).
+    assert set(figures["c_agreement"]) == {"embree"}
+    assert 0.999 < figures["c_agreement"]["embree"]["face_agreement"] <= 1.0
     assert (
         "| (b) relightable run, end to end |" in run.stdout
         and "missing" not in run.stdout.split("| (b) re")[1]
@@ -51,8 +53,24 @@ def test_a_missing_figure_is_reported():
         "b_sds_iteration": {"pack_share": 0.05},
         "b_relightable": {"total_s": 90.0, "peak_vram_gib": 6.0},
         "b_depth": {"total_s": 40.0, "peak_vram_gib": None},
-        "c_agreement": {"torch": {"face_agreement": 1.0}},
+        "c_agreement": {"torch": {"face_agreement": 1.0}, "embree": {"face_agreement": 1.0}},
     }
     assert gpu_check.missing(full, torch.device("cpu")) == []
     assert gpu_check.missing(full, torch.device("cuda")) == ["a_cuda.iteration_s", "b_depth.peak_vram_gib"]
-    assert gpu_check.missing({}, torch.device("cpu"), "c") == ["c_agreement.torch"]
+    assert gpu_check.missing({}, torch.device("cpu"), "c") == ["c_agreement.embree"]
+
+
+def test_phase_timer_refuses_a_phase_that_never_ran():
+    """A timed function that moved (or a run that skips a phase) must not time as zero: planted
+    here as a block that shades nothing."""
+    sys.path.insert(0, str(REPO / "bench"))
+    try:
+        import gpu_check
+    finally:
+        sys.path.remove(str(REPO / "bench"))
+    import pytest
+
+    with pytest.raises(RuntimeError, match="no call timed for"):
+        with gpu_check.PhaseTimer(torch.device("cpu")):
+            x = torch.ones(2, requires_grad=True)
+            (x * 2).sum().backward()

@@ -1,11 +1,12 @@
 """A batch: a jobs file run through a workflow into a folder with a manifest, on a backend.
 
-``run_batch`` reads the jobs file and the workflow, sets bad rows aside (reported in the
-manifest and the summary; the good rows still run), skips jobs the manifest has done, and hands
-the rest to a backend: the local scheduler over one or more ComfyUI servers
-(:mod:`flashtex.client.local`) or Ray actors each owning a server (:mod:`flashtex.client.ray_queue`).
-Both run each job with :func:`flashtex.client.single_job.run_job` and report through
-:class:`Batch`, which keeps the manifest and the summary.
+:class:`Batch` reads the jobs file and the workflow, sets bad rows aside (reported in the
+manifest and the summary; the good rows still run), skips jobs the manifest has done, and keeps
+the manifest and the summary while a backend runs the rest: the local scheduler over one or more
+ComfyUI servers (:func:`flashtex.client.local.run_batch`) or Ray actors each owning a server
+(:func:`flashtex.client.ray_queue.run_ray_batch`). Both run each job with
+:func:`flashtex.client.single_job.run_job` and report through the :class:`Batch`; this module
+imports neither.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..paths import file_digest
+from ..core.paths import file_digest
 from .http import ComfyError
 from .jobs import BadRow, Job, read_jobs
 from .manifest import BatchSummary, Manifest
@@ -203,44 +204,3 @@ def _bad(job: Job, error: str) -> BadRow:
 
 def _message(exc: BaseException) -> str:
     return str(exc) if isinstance(exc, ComfyError | ValueError | OSError) else repr(exc)
-
-
-def run_batch(
-    jobs_path: str | os.PathLike,
-    workflow_path: str | os.PathLike,
-    servers: list[str],
-    out_dir: str | os.PathLike,
-    retries: int = 1,
-    timeout: float = 3600.0,
-    max_in_flight: int = 2,
-    poll: float = 0.5,
-    log: Log = stderr_line,
-) -> BatchSummary:
-    """Run every job of a jobs file over running ComfyUI ``servers`` (the local scheduler).
-
-    Each job goes to the server with the smallest queue, at most ``max_in_flight`` of this
-    run's jobs per server. A failed attempt (server gone, timeout, out of memory) is tried again
-    up to ``retries`` times, on another server when one is free; a failure a retry cannot change
-    (the server refused the workflow, a node refused its input) is not. Bad rows of the jobs
-    file are reported and the others run. ``out_dir/manifest.json`` is rewritten after every
-    change; jobs recorded as done whose GLBs exist are skipped, and a job whose prompt an
-    interrupted run left on a server is picked up there.
-
-    Raises:
-        JobsFileError, WorkflowError: a jobs file or workflow that is unusable as a whole.
-        ComfyError: no server usable at the start.
-    """
-    from .local import run_local
-
-    if retries < 0 or max_in_flight < 1 or timeout <= 0:
-        raise ValueError("--retries must be >= 0, --max-in-flight >= 1 and --timeout > 0")
-    if not servers:
-        raise ValueError("give at least one --server")
-    batch = Batch(jobs_path, workflow_path, out_dir, retries, log)
-    try:
-        if batch.todo:
-            run_local(batch, servers, timeout, max_in_flight, poll)
-    except KeyboardInterrupt:
-        batch.interrupted()
-        raise
-    return batch.finish()

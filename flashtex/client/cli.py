@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..mesh_header import MESH_EXTENSIONS
+from ..mesh.header import MESH_EXTENSIONS
 from .http import DEFAULT_URL
 from .jobs import MAX_SEED
 from .workflow import DEFAULT_WORKFLOW
@@ -140,7 +140,7 @@ def queue(args: argparse.Namespace) -> int:
             urls=args.server,
         )
     else:
-        from .batch import run_batch
+        from .local import run_batch
 
         ray_only = [f for f in ("workers", "comfyui", "cpu", "shared_out") if getattr(args, f)]
         if ray_only:

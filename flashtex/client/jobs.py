@@ -10,7 +10,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..mesh_header import MESH_EXTENSIONS
+from ..mesh.header import MESH_EXTENSIONS
 
 JOB_COLUMNS = ("mesh", "prompt", "seed", "negative")
 MAX_SEED = 2**31 - 1  # the largest seed every target takes (the pack's nodes stop at 2^31 - 1)

@@ -1,4 +1,7 @@
-"""The local scheduler: a batch's jobs over running ComfyUI servers, a thread per job in flight.
+"""The local backend: a batch's jobs over running ComfyUI servers, a thread per job in flight.
+
+:func:`run_batch` is its entry point (``python -m flashtex queue``): it makes the
+:class:`~flashtex.client.batch.Batch` and hands its jobs to :func:`run_local`.
 
 Each job goes to the free server with the shortest queue (its queue depth plus this run's jobs
 being uploaded to it); a retry prefers another server. A server that stops answering gets no
@@ -7,6 +10,7 @@ jobs until it answers again; with none answering for :data:`SERVER_GRACE_S` the 
 
 from __future__ import annotations
 
+import os
 import queue
 import threading
 import time
@@ -16,7 +20,9 @@ from dataclasses import dataclass
 
 from .batch import Batch, Task
 from .http import ComfyClient, ComfyError, ServerUnreachable
+from .manifest import BatchSummary
 from .model_files import check_workflow, format_problems
+from .report import Log, stderr_line
 from .single_job import run_job
 from .workflow import LOAD_MESH
 
@@ -172,3 +178,42 @@ def run_local(batch: Batch, urls: list[str], timeout: float, max_in_flight: int,
         for server, prompt_id in queued.values():  # do not leave this run's prompts behind
             server.client.cancel(prompt_id)
         raise
+
+
+def run_batch(
+    jobs_path: str | os.PathLike,
+    workflow_path: str | os.PathLike,
+    servers: list[str],
+    out_dir: str | os.PathLike,
+    retries: int = 1,
+    timeout: float = 3600.0,
+    max_in_flight: int = 2,
+    poll: float = 0.5,
+    log: Log = stderr_line,
+) -> BatchSummary:
+    """Run every job of a jobs file over running ComfyUI ``servers`` (the local scheduler).
+
+    Each job goes to the server with the smallest queue, at most ``max_in_flight`` of this
+    run's jobs per server. A failed attempt (server gone, timeout, out of memory) is tried again
+    up to ``retries`` times, on another server when one is free; a failure a retry cannot change
+    (the server refused the workflow, a node refused its input) is not. Bad rows of the jobs
+    file are reported and the others run. ``out_dir/manifest.json`` is rewritten after every
+    change; jobs recorded as done whose GLBs exist are skipped, and a job whose prompt an
+    interrupted run left on a server is picked up there.
+
+    Raises:
+        JobsFileError, WorkflowError: a jobs file or workflow that is unusable as a whole.
+        ComfyError: no server usable at the start.
+    """
+    if retries < 0 or max_in_flight < 1 or timeout <= 0:
+        raise ValueError("--retries must be >= 0, --max-in-flight >= 1 and --timeout > 0")
+    if not servers:
+        raise ValueError("give at least one --server")
+    batch = Batch(jobs_path, workflow_path, out_dir, retries, log)
+    try:
+        if batch.todo:
+            run_local(batch, servers, timeout, max_in_flight, poll)
+    except KeyboardInterrupt:
+        batch.interrupted()
+        raise
+    return batch.finish()

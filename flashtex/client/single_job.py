@@ -9,7 +9,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..paths import file_digest
+from ..core.paths import file_digest
 from .http import ComfyClient, ComfyError, ExecutionFailed, PromptRejected, PromptTimeout, output_files
 from .jobs import Job
 from .names import upload_name

@@ -7,8 +7,8 @@ import time
 import uuid
 from pathlib import Path
 
-from ..mesh_header import MESH_EXTENSIONS
-from ..paths import file_digest
+from ..core.paths import file_digest
+from ..mesh.header import MESH_EXTENSIONS
 from .http import DEFAULT_URL, ComfyClient
 from .jobs import Job
 from .model_files import check_workflow, format_problems

@@ -3,9 +3,10 @@ import pytest
 import torch
 import trimesh
 
-from flashtex.bake import bake_field, ensure_uv, fill_gutters, surface_points
-from flashtex.mesh import Mesh, normalize_mesh
-from flashtex.procedural import ProceduralField
+from flashtex.mesh.normalize import normalize_mesh
+from flashtex.mesh.triangle_mesh import Mesh
+from flashtex.texture.bake import bake_field, ensure_uv, fill_gutters, surface_points
+from flashtex.texture.procedural import ProceduralField
 
 
 @pytest.fixture(scope="module")

@@ -2,7 +2,7 @@ import math
 
 import pytest
 
-from flashtex.budget import (
+from flashtex.core.budget import (
     MemoryBudgetError,
     bake_bytes,
     check_fits,

@@ -1,7 +1,13 @@
 import pytest
 import torch
 
-from flashtex.cameras import canonical_cameras, orbit_cameras, rotation_y, sample_cameras, turned_by_pixels
+from flashtex.render.cameras import (
+    canonical_cameras,
+    orbit_cameras,
+    rotation_y,
+    sample_cameras,
+    turned_by_pixels,
+)
 
 
 def test_canonical_views_match_design():

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 import torch
 
-import flashtex.checks
-from flashtex.checks import (
+import flashtex.core.checks
+from flashtex.core.checks import (
     check_broadcast_inputs,
     check_number,
     check_same_device,
@@ -16,7 +16,7 @@ from flashtex.checks import (
 
 
 def test_doctests():
-    assert doctest.testmod(flashtex.checks).failed == 0
+    assert doctest.testmod(flashtex.core.checks).failed == 0
 
 
 @pytest.mark.parametrize("shape", [(3,), (5, 3), (2, 4, 4, 3)])

@@ -1,10 +1,10 @@
-"""flashtex.color: the sRGB transfer function (IEC 61966-2-1) for numpy and torch."""
+"""flashtex.core.color: the sRGB transfer function (IEC 61966-2-1) for numpy and torch."""
 
 import numpy as np
 import pytest
 import torch
 
-from flashtex.color import linear_to_srgb, linear_to_srgb_torch, srgb_to_linear
+from flashtex.core.color import linear_to_srgb, linear_to_srgb_torch, srgb_to_linear
 
 # (linear, sRGB) pairs from the IEC 61966-2-1 formulas, written out by hand.
 KNOWN = [

@@ -3,12 +3,12 @@ import doctest
 import numpy as np
 import torch
 
-import flashtex.color
-from flashtex.color import linear_to_display, linear_to_srgb
+import flashtex.core.color
+from flashtex.core.color import linear_to_display, linear_to_srgb
 
 
 def test_doctests():
-    assert doctest.testmod(flashtex.color).failed == 0
+    assert doctest.testmod(flashtex.core.color).failed == 0
 
 
 def test_black_and_white_are_fixed_points():

@@ -8,7 +8,7 @@ from gltf_check import assert_valid
 from PIL import Image, ImageSequence
 
 from flashtex.demo import run_demo
-from flashtex.mesh import Mesh
+from flashtex.mesh.triangle_mesh import Mesh
 
 
 def test_demo_writes_a_glb_and_its_preview(tmp_path):

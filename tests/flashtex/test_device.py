@@ -3,7 +3,8 @@
 
 Three checks, each able to fail:
 
-* Leak audit: one reconstruction step, one SDS step, one bake and one light-condition render
+* Leak audit: one reconstruction step (with and without occlusion), one SDS step, one bake and
+  one light-condition render
   run on CPU inputs inside ``torch.device("meta")``, which makes every tensor created without an
   explicit device a meta tensor: the first op that meets a real tensor raises. A planted factory
   call without a device trips the same harness.
@@ -11,7 +12,8 @@ Three checks, each able to fail:
   ``__bool__/__int__/__float__/__index__`` calls by call site. The per-iteration count (the
   difference between a 20- and a 10-iteration run, so once-per-run set-up cancels out) may only
   come from the rasteriser's chunking and the progress preview.
-* ``device`` runs (CPU always, CUDA where present) agree with the CPU run.
+* A run on a second device (CUDA, where present) agrees with the CPU run; with no second
+  device that check is reported as skipped.
 """
 
 from __future__ import annotations
@@ -28,23 +30,23 @@ from guidance_stand_in import PoolGuidance
 from torch.overrides import TorchFunctionMode
 
 import flashtex
-from flashtex.bake import bake_field, ensure_uv
-from flashtex.cameras import canonical_cameras
 from flashtex.demo import reference_views
-from flashtex.environments import studio_environment
-from flashtex.envlight import EnvironmentLight
-from flashtex.hashgrid import HashGridConfig, HashGridField
-from flashtex.mesh import Mesh, normalize_mesh
-from flashtex.optimize import (
-    AlbedoSmoothnessTerm,
-    OptimizeConfig,
-    ReconstructionTerm,
-    StepContext,
-)
-from flashtex.procedural import ProceduralField
-from flashtex.render import RenderMesh, render_light_condition
-from flashtex.sds import SDSConfig, SDSTerm
-from flashtex.stage2 import train_texture
+from flashtex.light.builtin import studio_environment
+from flashtex.light.prefiltered import EnvironmentLight
+from flashtex.mesh.normalize import normalize_mesh
+from flashtex.mesh.triangle_mesh import Mesh
+from flashtex.render.cameras import canonical_cameras
+from flashtex.render.condition import render_light_condition
+from flashtex.render.gbuffer import RenderMesh
+from flashtex.stage2.config import OptimizeConfig
+from flashtex.stage2.context import StepContext
+from flashtex.stage2.reconstruction import ReconstructionTerm
+from flashtex.stage2.regularisers import AlbedoSmoothnessTerm
+from flashtex.stage2.sds import SDSConfig, SDSTerm
+from flashtex.stage2.train import train_texture
+from flashtex.texture.bake import bake_field, ensure_uv
+from flashtex.texture.hashgrid import HashGridConfig, HashGridField
+from flashtex.texture.procedural import ProceduralField
 
 RES = 32
 
@@ -69,8 +71,9 @@ def stage2_step(scene, kind: str, field: HashGridField) -> torch.Tensor:
     """The gradient of one step's loss (reconstruction + regulariser, or SDS) on ``field``."""
     mesh, rm, light, cams, refs = scene
     field.zero_grad(set_to_none=True)
-    ctx = StepContext(60, field, rm, OptimizeConfig(resolution=RES), torch.Generator().manual_seed(1))
-    if kind == "recon":
+    config = OptimizeConfig(resolution=RES, occlusion=kind == "recon, occluded")
+    ctx = StepContext(60, field, rm, config, torch.Generator().manual_seed(1))
+    if kind.startswith("recon"):
         terms = [ReconstructionTerm(refs, cams, light), AlbedoSmoothnessTerm(rm)]
     else:
         terms = [SDSTerm(PoolGuidance(), light, SDSConfig(batch_size=2, canonical_every=0))]
@@ -89,6 +92,8 @@ def condition_render(scene) -> torch.Tensor:
 
 WORK = {
     "reconstruction step": lambda s, f: stage2_step(s, "recon", f),
+    # Occlusion builds its shadow maps and sphere directions on the first step.
+    "occluded reconstruction step": lambda s, f: stage2_step(s, "recon, occluded", f),
     "SDS step": lambda s, f: stage2_step(s, "sds", f),
     "bake": lambda s, f: bake(s),
     "light-condition render": lambda s, f: condition_render(s),
@@ -124,7 +129,7 @@ class HostSyncs(TorchFunctionMode):
     """Counts reads from tensors into Python by call site (``file.py:function``, the first frame
     outside torch). On CUDA only reads of CUDA tensors count. On the CPU every read counts (there
     it cannot tell a read that would wait for a GPU from one that would not), except those of
-    :mod:`flashtex.draws`, which reads CPU-generator draws by design, and those of torch.optim:
+    :mod:`flashtex.core.draws`, which reads CPU-generator draws by design, and those of torch.optim:
     Adam keeps its step counters on the CPU (unless ``capturable``) on every device."""
 
     def __init__(self, device: torch.device) -> None:
@@ -141,7 +146,7 @@ class HostSyncs(TorchFunctionMode):
             if self.device.type != "cpu":
                 if args[0].device.type == self.device.type:
                     self.sites[site] += 1
-            elif not site.startswith("flashtex/draws.py"):
+            elif not site.startswith("flashtex/core/draws.py"):
                 self.sites[site] += 1
         return func(*args, **(kwargs or {}))
 
@@ -174,9 +179,9 @@ def syncs_of_a_run(scene, device: torch.device, iterations: int) -> Counter:
 # Per step: the rasteriser reads its candidate count and chunk bounds once per view (2 x 4 views
 # at every step, reconstruction and SDS alike); the progress preview is copied to the CPU every
 # 10th step. Nothing else may read back per step.
-PER_STEP_SITES = {"flashtex/raster.py:_raster_view", "flashtex/stage2.py:_preview"}
+PER_STEP_SITES = {"flashtex/render/raster_torch.py:_raster_view", "flashtex/stage2/train.py:_preview"}
 PER_STEP_BUDGET = 2 * 4 + 0.1
-# Once a run, the unseen fill's pairing (flashtex.unseen.unseen_pairs): a render at the 4 views
+# Once a run, the unseen fill's pairing (flashtex.stage2.fill.unseen_pairs): a render at the 4 views
 # (2 x 4), its sampler's weights and a few counts.
 FILL_SETUP = 2 * 4 + 4
 
@@ -206,9 +211,11 @@ def test_the_budget_catches_a_per_step_read(scene, monkeypatch):
 
 
 def test_a_run_on_the_device_matches_the_cpu_run(scene, device):
+    if device.type == "cpu":
+        pytest.skip("no second device to compare the CPU run with (CUDA not available)")
     mesh, rm, light, cams, refs = scene
     runs = {}
-    for dev in {torch.device("cpu"), device}:
+    for dev in (torch.device("cpu"), device):
         result = train_texture(
             mesh, small_field(), refs, cams, light, OptimizeConfig(iterations=6, resolution=RES, seed=2),
             warmup=2, guidance=PoolGuidance(), sds=SDSConfig(batch_size=2), device=dev,
@@ -223,12 +230,12 @@ def test_a_run_on_the_device_matches_the_cpu_run(scene, device):
 
 
 def test_devices_resolve_and_fields_are_copied_not_moved():
-    import flashtex.devices
-    from flashtex.field import field_on
+    import flashtex.core.devices
+    from flashtex.texture.field import field_on
 
-    assert flashtex.devices.concrete("cpu") == torch.device("cpu")
+    assert flashtex.core.devices.concrete("cpu") == torch.device("cpu")
     if torch.cuda.is_available():
-        assert flashtex.devices.concrete("cuda") == torch.empty(0, device="cuda").device
+        assert flashtex.core.devices.concrete("cuda") == torch.empty(0, device="cuda").device
     field = small_field()
     assert field_on(field, "cpu") is field  # already there: no copy
     moved = field_on(field, "meta")  # elsewhere: a copy there, the input stays put (ComfyUI's cache)

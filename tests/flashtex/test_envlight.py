@@ -5,12 +5,18 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from flashtex.cameras import rotation_y
-from flashtex.environments import load_environment, outdoor_environment, studio_environment
-from flashtex.envlight import SPECULAR_ROUGHNESS, EnvironmentLight
-from flashtex.ggx import fg_lookup, fg_table, ggx_d
-from flashtex.latlong import dir_to_latlong_uv, latlong_solid_angle, latlong_to_dir, latlong_uv_to_dir
-from flashtex.shading import brdf_ggx, shade, shade_condition
+from flashtex.light.builtin import load_environment, outdoor_environment, studio_environment
+from flashtex.light.ggx import fg_lookup, fg_table, ggx_d
+from flashtex.light.latlong import (
+    dir_to_latlong_uv,
+    latlong_solid_angle,
+    latlong_to_dir,
+    latlong_uv_to_dir,
+)
+from flashtex.light.prefiltered import SPECULAR_ROUGHNESS, EnvironmentLight
+from flashtex.render.cameras import rotation_y
+from flashtex.render.shading import shade, shade_condition
+from flashtex.render.shading_reference import brdf_ggx
 
 
 def unit(*rows) -> torch.Tensor:
@@ -428,17 +434,22 @@ def test_load_refusals_say_what_is_wrong(tmp_path):
 def test_doctests():
     import doctest
 
-    import flashtex.environments
-    import flashtex.envlight
-    import flashtex.ggx
-    import flashtex.latlong
+    import flashtex.light.builtin
+    import flashtex.light.ggx
+    import flashtex.light.latlong
+    import flashtex.light.prefiltered
 
-    for module in (flashtex.latlong, flashtex.ggx, flashtex.envlight, flashtex.environments):
+    for module in (
+        flashtex.light.latlong,
+        flashtex.light.ggx,
+        flashtex.light.prefiltered,
+        flashtex.light.builtin,
+    ):
         assert doctest.testmod(module).failed == 0, module.__name__
 
 
 def test_default_light_is_built_once_and_equals_a_fresh_studio_light():
-    from flashtex.environments import default_light
+    from flashtex.light.builtin import default_light
 
     light = default_light()
     assert default_light() is light
@@ -453,7 +464,7 @@ def test_default_light_is_built_once_and_equals_a_fresh_studio_light():
 
 
 def test_default_light_made_in_inference_mode_still_trains():
-    from flashtex.environments import default_light
+    from flashtex.light.builtin import default_light
 
     default_light.cache_clear()
     with torch.inference_mode():

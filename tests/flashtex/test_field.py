@@ -1,10 +1,10 @@
-"""flashtex.field: the material-field contract (check_material) and field_on."""
+"""flashtex.texture.field: the material-field contract (check_material) and field_on."""
 
 import pytest
 import torch
 
-from flashtex.field import MATERIAL_CHANNELS, MATERIAL_KEYS, check_material, field_on
-from flashtex.procedural import ProceduralField
+from flashtex.texture.field import MATERIAL_CHANNELS, MATERIAL_KEYS, check_material, field_on
+from flashtex.texture.procedural import ProceduralField
 
 
 def material(n: int) -> dict[str, torch.Tensor]:

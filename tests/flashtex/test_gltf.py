@@ -8,11 +8,12 @@ from gltf_check import assert_valid
 from meshes import box_with_uv, hard_cube, hard_cylinder, write_glb_with_normals
 from PIL import Image
 
-from flashtex.bake import BakedMesh, TextureMaps, bake_field, ensure_uv, maps_from_mesh
-from flashtex.color import linear_to_srgb, srgb_to_linear
-from flashtex.gltf import encode_maps, write_glb
-from flashtex.mesh import load_mesh, up_axis_rotation
-from flashtex.procedural import ProceduralField
+from flashtex.core.color import linear_to_srgb, srgb_to_linear
+from flashtex.mesh.load import load_mesh
+from flashtex.mesh.normalize import up_axis_rotation
+from flashtex.texture.bake import BakedMesh, TextureMaps, bake_field, ensure_uv, maps_from_mesh
+from flashtex.texture.gltf import encode_maps, write_glb
+from flashtex.texture.procedural import ProceduralField
 
 
 @pytest.fixture(scope="module")
@@ -109,7 +110,7 @@ def test_srgb_round_trip():
 def test_a_written_glb_loads_back_with_all_its_maps(exported):
     """load_mesh keeps the PBR textures of a GLB and maps_from_mesh returns them: what ExportGLB
     wrote comes back within 8-bit quantisation (relight or re-export an existing result)."""
-    from flashtex.bake import maps_from_mesh
+    from flashtex.texture.bake import maps_from_mesh
 
     _, baked, path = exported
     back = maps_from_mesh(load_mesh(path)).maps
@@ -123,8 +124,8 @@ def test_a_written_glb_loads_back_with_all_its_maps(exported):
 
 
 def test_maps_from_a_mesh_without_texture_is_a_clear_error():
-    from flashtex.bake import maps_from_mesh
-    from flashtex.mesh import Mesh
+    from flashtex.mesh.triangle_mesh import Mesh
+    from flashtex.texture.bake import maps_from_mesh
 
     plain = Mesh(np.eye(3, dtype=np.float32), np.array([[0, 1, 2]]), name="tri")
     with pytest.raises(ValueError, match="'tri' has no UV-mapped base-colour texture"):

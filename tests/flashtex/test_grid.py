@@ -1,7 +1,7 @@
 import pytest
 import torch
 
-from flashtex.grid import combine_grid, split_grid
+from flashtex.render.sheet import combine_grid, split_grid
 
 
 def test_split_is_row_major_and_combine_inverts_it():

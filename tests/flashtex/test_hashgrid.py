@@ -3,8 +3,8 @@ import itertools
 import pytest
 import torch
 
-import flashtex.hashgrid
-from flashtex.hashgrid import _PRIMES, HashGridConfig, HashGridEncoding, HashGridField
+import flashtex.texture.hashgrid
+from flashtex.texture.hashgrid import _PRIMES, HashGridConfig, HashGridEncoding, HashGridField
 
 
 def test_dense_level_is_exact_trilinear_interpolation():
@@ -46,7 +46,9 @@ def _with_table(enc, table, pts):
         corners = [
             enc._level_corners(((pts + 1) * 0.5).clamp(0, 1).float(), lvl) for lvl in range(enc.config.levels)
         ]
-        return flashtex.hashgrid._InterpolateLevels.apply(table, *(t for pair in corners for t in pair))
+        return flashtex.texture.hashgrid._InterpolateLevels.apply(
+            table, *(t for pair in corners for t in pair)
+        )
     finally:
         enc.table = saved
 

@@ -2,10 +2,10 @@ import pytest
 import torch
 import trimesh
 
-from flashtex.material_priors import BumpTerm, MetallicBinaryTerm, RoughnessSmoothnessTerm, prior_terms
-from flashtex.mesh import Mesh
-from flashtex.procedural import ProceduralField
-from flashtex.render import RenderMesh
+from flashtex.mesh.triangle_mesh import Mesh
+from flashtex.render.gbuffer import RenderMesh
+from flashtex.stage2.priors import BumpTerm, MetallicBinaryTerm, RoughnessSmoothnessTerm, prior_terms
+from flashtex.texture.procedural import ProceduralField
 
 
 @pytest.fixture(scope="module")
@@ -65,20 +65,23 @@ def test_bump_is_zero_for_a_flat_normal_and_positive_for_relief(ball):
 
 
 def test_a_zero_weight_skips_the_term(ball):
-    terms, kinds = prior_terms(ball, 0.0, 0.0, 0.0)
+    terms = prior_terms(ball, 0.0, 0.0, 0.0)
     assert [t.name for t in terms] == ["metallic_binary", "roughness_smooth", "bump"]
-    assert set(kinds.values()) == {"reg"}
+    assert {t.kind for t in terms} == {"reg"}
 
-    from flashtex.optimize import OptimizeConfig, StepContext
+    from flashtex.stage2.config import OptimizeConfig
+    from flashtex.stage2.context import StepContext
 
     ctx = StepContext(0, Constant(0.5), ball, OptimizeConfig(), gen())
     assert all(t(ctx) is None for t in terms) and not ctx.cache  # nothing drawn or evaluated
-    assert float(prior_terms(ball, 1.0, 0.0, 0.0)[0][0](ctx).detach()) == pytest.approx(0.25)
+    assert float(prior_terms(ball, 1.0, 0.0, 0.0)[0](ctx).detach()) == pytest.approx(0.25)
 
 
 def test_in_a_run_the_regularisers_share_one_field_call(ball):
     """The albedo smoothness and the three priors read one evaluation of the field a step."""
-    from flashtex.optimize import AlbedoSmoothnessTerm, OptimizeConfig, StepContext
+    from flashtex.stage2.config import OptimizeConfig
+    from flashtex.stage2.context import StepContext
+    from flashtex.stage2.regularisers import AlbedoSmoothnessTerm
 
     calls = []
 
@@ -89,7 +92,7 @@ def test_in_a_run_the_regularisers_share_one_field_call(ball):
 
     config = OptimizeConfig(reg_points=512)
     ctx = StepContext(0, Counting(0.5), ball, config, gen())
-    terms = [AlbedoSmoothnessTerm(ball), *prior_terms(ball, 1.0, 1.0, 1.0)[0]]
+    terms = [AlbedoSmoothnessTerm(ball), *prior_terms(ball, 1.0, 1.0, 1.0)]
     values = [t(ctx) for t in terms]
     assert calls == [2 * 512] and all(v is not None for v in values)
     assert float(values[1].detach()) == pytest.approx(0.25)  # metallic 0.5 everywhere

@@ -14,15 +14,11 @@ from meshes import (
     write_truncated_glb,
 )
 
-from flashtex.mesh import (
-    MeshError,
-    crease_normals,
-    load_mesh,
-    normalize_mesh,
-    up_axis_rotation,
-    vertex_normals,
-    weld_vertices,
-)
+from flashtex.mesh.load import load_mesh
+from flashtex.mesh.normalize import normalize_mesh, up_axis_rotation
+from flashtex.mesh.normals import crease_normals, vertex_normals
+from flashtex.mesh.triangle_mesh import MeshError
+from flashtex.mesh.weld import weld_vertices
 
 
 def to_world(mesh, points=None):

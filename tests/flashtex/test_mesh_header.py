@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 import trimesh
 
-import flashtex.mesh_header as mesh_header
-from flashtex.mesh import MeshError, load_mesh
-from flashtex.mesh_header import count_faces
+import flashtex.mesh.header as mesh_header
+from flashtex.mesh.header import count_faces
+from flashtex.mesh.load import load_mesh
+from flashtex.mesh.triangle_mesh import MeshError
 
 
 @pytest.mark.parametrize("ext", ["stl", "ply", "glb", "gltf", "obj"])

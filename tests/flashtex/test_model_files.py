@@ -14,7 +14,7 @@ from flashtex.client.model_files import (
     format_problems,
     published,
 )
-from flashtex.paths import list_files
+from flashtex.core.paths import list_files
 
 SERVER = "http://127.0.0.1:8188"
 

@@ -5,12 +5,14 @@ import pytest
 import torch
 import trimesh
 
-from flashtex.bake import ensure_uv
-from flashtex.cameras import canonical_cameras
-from flashtex.color import linear_to_display, srgb_to_linear_torch
-from flashtex.envlight import EnvironmentLight
-from flashtex.mesh import Mesh, crease_normals
-from flashtex.occlusion import (
+from flashtex.core.color import linear_to_display, srgb_to_linear_torch
+from flashtex.light.prefiltered import EnvironmentLight
+from flashtex.mesh.normals import crease_normals
+from flashtex.mesh.surface_points import SurfaceSampler
+from flashtex.mesh.triangle_mesh import Mesh
+from flashtex.render.cameras import canonical_cameras
+from flashtex.render.gbuffer import RenderMesh, surface
+from flashtex.render.occlusion import (
     SPECULAR_LEVELS,
     OccludedLight,
     ShadowMaps,
@@ -18,11 +20,12 @@ from flashtex.occlusion import (
     occlusion_factors,
     sphere_directions,
 )
-from flashtex.optimize import OptimizeConfig, ReconstructionTerm, StepContext
-from flashtex.raster import MeshRaycaster
-from flashtex.render import RenderMesh, surface
-from flashtex.sampling import SurfaceSampler
-from flashtex.shading import shade
+from flashtex.render.raster_embree import MeshRaycaster
+from flashtex.render.shading import shade
+from flashtex.stage2.config import OptimizeConfig
+from flashtex.stage2.context import StepContext
+from flashtex.stage2.reconstruction import ReconstructionTerm
+from flashtex.texture.bake import ensure_uv
 
 
 def hard_mesh(parts: list[trimesh.Trimesh]) -> Mesh:

@@ -4,24 +4,22 @@ import torch
 import torch.nn.functional as F
 import trimesh
 
-from flashtex.bake import ensure_uv
-from flashtex.cameras import canonical_cameras, orbit_cameras
-from flashtex.color import linear_to_display
+from flashtex.core.color import linear_to_display
 from flashtex.demo import reference_views
-from flashtex.environments import studio_environment
-from flashtex.envlight import EnvironmentLight
-from flashtex.hashgrid import HashGridConfig, HashGridField
-from flashtex.mesh import Mesh, normalize_mesh
-from flashtex.optimize import (
-    AlbedoSmoothnessTerm,
-    OptimizeConfig,
-    ReconstructionTerm,
-    Schedule,
-    jittered,
-    optimize_field,
-)
-from flashtex.procedural import ProceduralField
-from flashtex.render import RenderMesh, material_from_field, shade_surface, surface
+from flashtex.light.builtin import studio_environment
+from flashtex.light.prefiltered import EnvironmentLight
+from flashtex.mesh.normalize import normalize_mesh
+from flashtex.mesh.triangle_mesh import Mesh
+from flashtex.render.cameras import canonical_cameras, orbit_cameras
+from flashtex.render.gbuffer import RenderMesh, material_from_field, shade_surface, surface
+from flashtex.stage2.config import OptimizeConfig
+from flashtex.stage2.loop import optimize_field
+from flashtex.stage2.reconstruction import ReconstructionTerm, jittered
+from flashtex.stage2.regularisers import AlbedoSmoothnessTerm
+from flashtex.stage2.schedule import Schedule
+from flashtex.texture.bake import ensure_uv
+from flashtex.texture.hashgrid import HashGridConfig, HashGridField
+from flashtex.texture.procedural import ProceduralField
 
 
 @pytest.fixture(scope="module")

@@ -1,10 +1,10 @@
-"""flashtex.paths: user-given file names kept inside their folder, listing and digests."""
+"""flashtex.core.paths: user-given file names kept inside their folder, listing and digests."""
 
 import os
 
 import pytest
 
-from flashtex.paths import PathError, file_digest, list_files, resolve_inside
+from flashtex.core.paths import PathError, file_digest, list_files, resolve_inside
 
 
 @pytest.fixture

@@ -1,11 +1,11 @@
-"""flashtex.procedural.ProceduralField: closed-form material fields with known values."""
+"""flashtex.texture.procedural.ProceduralField: closed-form material fields with known values."""
 
 import math
 
 import pytest
 import torch
 
-from flashtex.procedural import PATTERNS, ProceduralField
+from flashtex.texture.procedural import PATTERNS, ProceduralField
 
 ATOL = dict(atol=1e-6, rtol=0)
 

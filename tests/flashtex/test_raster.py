@@ -5,18 +5,12 @@ import pytest
 import torch
 import trimesh
 
-from flashtex.cameras import canonical_cameras, orbit_cameras
-from flashtex.mesh import normalize_mesh
-from flashtex.raster import (
-    MeshRaycaster,
-    Visibility,
-    _raster_view,
-    _rasterize_torch,
-    available_backends,
-    downsample,
-    interpolate,
-    rasterize,
-)
+from flashtex.mesh.normalize import normalize_mesh
+from flashtex.render.cameras import canonical_cameras, orbit_cameras
+from flashtex.render.raster import available_backends, rasterize
+from flashtex.render.raster_embree import MeshRaycaster
+from flashtex.render.raster_torch import _raster_view, _rasterize_torch
+from flashtex.render.visibility import Visibility, downsample, interpolate
 
 HAS_EMBREE = "embree" in available_backends()
 HAS_NVDIFFRAST = "nvdiffrast" in available_backends()
@@ -309,7 +303,7 @@ def test_errors_name_the_argument():
         rasterize(torch.full((4, 3), float("nan")), t, cams, 8, 8)
     with pytest.raises(ValueError, match=r"height must be in \[1, 16384\]. Got 0"):
         rasterize(v, t, cams, 0, 8)
-    with pytest.raises(TypeError, match="cameras must be a flashtex.cameras.Cameras"):
+    with pytest.raises(TypeError, match="cameras must be a flashtex.render.cameras.Cameras"):
         rasterize(v, t, "front", 8, 8)
     with pytest.raises(ValueError, match=r"attr must have shape \(V, C\)"):
         interpolate(torch.zeros(4), t, rasterize(v, t, cams, 8, 8, backend="torch"))

@@ -4,23 +4,23 @@ import torch
 import trimesh
 from meshes import hard_cube, hard_cylinder, write_glb_with_normals
 
-from flashtex.bake import bake_field, ensure_uv
-from flashtex.cameras import canonical_cameras, orbit_cameras
-from flashtex.environments import studio_environment
-from flashtex.envlight import EnvironmentLight
-from flashtex.mesh import Mesh, load_mesh, normalize_mesh
-from flashtex.procedural import ProceduralField
-from flashtex.render import (
-    CONDITION_MATERIALS,
+from flashtex.light.builtin import studio_environment
+from flashtex.light.prefiltered import EnvironmentLight
+from flashtex.mesh.load import load_mesh
+from flashtex.mesh.normalize import normalize_mesh
+from flashtex.mesh.triangle_mesh import Mesh
+from flashtex.render.cameras import canonical_cameras, orbit_cameras
+from flashtex.render.condition import CONDITION_MATERIALS, condition_image, render_light_condition
+from flashtex.render.gbuffer import (
     RenderMesh,
-    condition_image,
     material_from_field,
     material_from_maps,
-    render_light_condition,
     shade_surface,
     surface,
 )
-from flashtex.shading import shade, shade_condition
+from flashtex.render.shading import shade, shade_condition
+from flashtex.texture.bake import bake_field, ensure_uv
+from flashtex.texture.procedural import ProceduralField
 
 
 @pytest.fixture(scope="module")

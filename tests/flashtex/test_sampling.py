@@ -1,9 +1,9 @@
-"""flashtex.sampling.SurfaceSampler: area-weighted uniform points on a triangle mesh."""
+"""flashtex.mesh.surface_points.SurfaceSampler: area-weighted uniform points on a triangle mesh."""
 
 import pytest
 import torch
 
-from flashtex.sampling import SurfaceSampler
+from flashtex.mesh.surface_points import SurfaceSampler
 
 
 def gen(seed: int = 0) -> torch.Generator:

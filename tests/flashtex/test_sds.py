@@ -1,4 +1,4 @@
-"""flashtex.sds: schedules, weighting, the SDS loss's gradient and the SDS term on a small mesh.
+"""flashtex.stage2.sds: schedules, weighting, the SDS loss's gradient and the SDS term on a small mesh.
 
 The diffusion model is stood in for by :class:`guidance_stand_in.PoolGuidance`.
 """
@@ -10,14 +10,16 @@ import torch
 import trimesh
 from guidance_stand_in import PoolGuidance
 
-from flashtex.cameras import orbit_cameras
-from flashtex.environments import studio_environment
-from flashtex.envlight import EnvironmentLight
-from flashtex.hashgrid import HashGridConfig, HashGridField
-from flashtex.mesh import Mesh
-from flashtex.optimize import OptimizeConfig, Schedule, StepContext
-from flashtex.render import RenderMesh
-from flashtex.sds import SDSConfig, SDSTerm, annealed, sds_loss, sds_weight, view_names
+from flashtex.light.builtin import studio_environment
+from flashtex.light.prefiltered import EnvironmentLight
+from flashtex.mesh.triangle_mesh import Mesh
+from flashtex.render.cameras import orbit_cameras
+from flashtex.render.gbuffer import RenderMesh
+from flashtex.stage2.config import OptimizeConfig
+from flashtex.stage2.context import StepContext
+from flashtex.stage2.schedule import Schedule
+from flashtex.stage2.sds import SDSConfig, SDSTerm, annealed, sds_loss, sds_weight, view_names
+from flashtex.texture.hashgrid import HashGridConfig, HashGridField
 
 
 @pytest.fixture(scope="module")

@@ -4,20 +4,19 @@ import pytest
 import torch
 
 from bench.bench_shading_accuracy import ALBEDO, sphere_pixels, split_sum_errors
-from flashtex.cameras import rotation_y
-from flashtex.environments import studio_environment
-from flashtex.envlight import EnvironmentLight
-from flashtex.ggx import fg_lookup
-from flashtex.shading import (
-    brdf_ggx,
+from flashtex.light.builtin import studio_environment
+from flashtex.light.ggx import fg_lookup
+from flashtex.light.prefiltered import EnvironmentLight
+from flashtex.render.cameras import rotation_y
+from flashtex.render.shading import (
     perturb_normal,
     reflect,
     safe_normalize,
     shade,
     shade_condition,
-    shade_monte_carlo,
     specular_energy,
 )
+from flashtex.render.shading_reference import brdf_ggx, shade_monte_carlo
 
 
 @pytest.fixture(scope="module")
@@ -264,7 +263,7 @@ def test_reflect_and_safe_normalize():
 
 
 def test_perturb_normal_follows_the_gltf_tangent_frame():
-    # The frame of flashtex.tangents on a quad facing +Z: T = +X (along +u), B = cross(N, T) w.
+    # The frame of flashtex.mesh.tangents on a quad facing +Z: T = +X (along +u), B = cross(N, T) w.
     n = torch.tensor([[0.0, 0.0, 1.0]]).expand(4, 3)
     tangent = torch.tensor([[1.0, 0.0, 0.0, 1.0]] * 3 + [[1.0, 0.0, 0.0, -1.0]])
     ts = torch.tensor([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 1.0, 0.0]])
@@ -298,7 +297,7 @@ def test_shade_input_errors(studio):
 def test_shading_made_in_inference_mode_first_still_trains():
     # ComfyUI renders (inference mode) before it optimises: cached tables must not become
     # inference tensors that autograd then refuses.
-    from flashtex.ggx import _fg_table, _fg_texture
+    from flashtex.light.ggx import _fg_table, _fg_texture
 
     _fg_table.cache_clear()
     _fg_texture.cache_clear()

@@ -1,4 +1,4 @@
-"""flashtex.stage2.train_texture, the one stage-2 entry point, and the settings it takes from sds."""
+"""flashtex.stage2.train.train_texture, the one stage-2 entry point, and the settings it takes from sds."""
 
 from __future__ import annotations
 
@@ -8,19 +8,19 @@ import torch
 import trimesh
 from guidance_stand_in import PoolGuidance
 
-import flashtex.draws
-from flashtex.bake import ensure_uv
-from flashtex.cameras import canonical_cameras
+import flashtex.core.draws
 from flashtex.demo import reference_views
-from flashtex.environments import studio_environment
-from flashtex.envlight import EnvironmentLight
-from flashtex.hashgrid import HashGridConfig, HashGridField
-from flashtex.mesh import Mesh
-from flashtex.optimize import OptimizeConfig
-from flashtex.procedural import ProceduralField
-from flashtex.render import RenderMesh
-from flashtex.sds import SDSConfig, shading_for, view_prompts
-from flashtex.stage2 import train_texture
+from flashtex.light.builtin import studio_environment
+from flashtex.light.prefiltered import EnvironmentLight
+from flashtex.mesh.triangle_mesh import Mesh
+from flashtex.render.cameras import canonical_cameras
+from flashtex.render.gbuffer import RenderMesh
+from flashtex.stage2.config import OptimizeConfig
+from flashtex.stage2.sds import SDSConfig, shading_for, view_prompts
+from flashtex.stage2.train import train_texture
+from flashtex.texture.bake import ensure_uv
+from flashtex.texture.hashgrid import HashGridConfig, HashGridField
+from flashtex.texture.procedural import ProceduralField
 
 
 @pytest.fixture(scope="module")
@@ -99,7 +99,10 @@ def test_bad_settings_are_refused(scene):
 
 def test_draws_come_from_the_cpu_generator_in_order():
     g = torch.Generator().manual_seed(7)
-    a = flashtex.draws.normal((3, 2), g, "cpu")
+    a = flashtex.core.draws.normal((3, 2), g, "cpu")
     g2 = torch.Generator().manual_seed(7)
     np.testing.assert_array_equal(a.numpy(), torch.randn(3, 2, generator=g2).numpy())
-    assert 0.0 <= flashtex.draws.uniform(g, 2.0, 3.0) - 2.0 < 1.0 and 0 <= flashtex.draws.integer(g, 5) < 5
+    assert (
+        0.0 <= flashtex.core.draws.uniform(g, 2.0, 3.0) - 2.0 < 1.0
+        and 0 <= flashtex.core.draws.integer(g, 5) < 5
+    )

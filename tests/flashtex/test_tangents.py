@@ -1,7 +1,7 @@
 import numpy as np
 
-from flashtex.mesh import vertex_normals
-from flashtex.tangents import vertex_tangents
+from flashtex.mesh.normals import vertex_normals
+from flashtex.mesh.tangents import vertex_tangents
 
 QUAD = np.array([[0.0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]])
 QUAD_T = np.array([[0, 1, 2], [0, 2, 3]])

@@ -4,9 +4,9 @@ import torch
 import trimesh
 from meshes import write_painted_box
 
-from flashtex.hashgrid import HashGridConfig, HashGridField
-from flashtex.mesh import load_mesh
-from flashtex.texture_init import fit_albedo, has_colours, surface_colours
+from flashtex.mesh.load import load_mesh
+from flashtex.stage2.init_from_colors import fit_albedo, has_colours, surface_colours
+from flashtex.texture.hashgrid import HashGridConfig, HashGridField
 
 
 def textured_box(tmp_path):

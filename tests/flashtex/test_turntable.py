@@ -1,16 +1,17 @@
-"""flashtex.turntable.render_turntable: frames of a turning light and/or an orbiting camera."""
+"""flashtex.render.turntable.render_turntable: frames of a turning light and/or an orbiting camera."""
 
 import numpy as np
 import pytest
 import torch
 from meshes import box_with_uv
 
-from flashtex.environments import studio_environment
-from flashtex.envlight import EnvironmentLight
-from flashtex.mesh import Mesh, normalize_mesh
-from flashtex.procedural import ProceduralField
-from flashtex.render import RenderMesh
-from flashtex.turntable import ORBITS, render_turntable
+from flashtex.light.builtin import studio_environment
+from flashtex.light.prefiltered import EnvironmentLight
+from flashtex.mesh.normalize import normalize_mesh
+from flashtex.mesh.triangle_mesh import Mesh
+from flashtex.render.gbuffer import RenderMesh
+from flashtex.render.turntable import ORBITS, render_turntable
+from flashtex.texture.procedural import ProceduralField
 
 SIZE = 16  # pixels per side: every render here takes milliseconds
 

@@ -1,23 +1,20 @@
 import pytest
 import torch
 
-from flashtex.cameras import orbit_cameras
 from flashtex.demo import reference_views
-from flashtex.environments import studio_environment
-from flashtex.envlight import EnvironmentLight
-from flashtex.hashgrid import HashGridConfig, HashGridField
-from flashtex.optimize import (
-    AlbedoSmoothnessTerm,
-    OptimizeConfig,
-    ReconstructionTerm,
-    Schedule,
-    StepContext,
-    optimize_field,
-    surface_neighbours,
-)
-from flashtex.render import RenderMesh, surface
-from flashtex.sampling import SurfaceSampler
-from flashtex.unseen import UnseenFillTerm, nearest_points, pixels_showing, unseen_pairs
+from flashtex.light.builtin import studio_environment
+from flashtex.light.prefiltered import EnvironmentLight
+from flashtex.mesh.surface_points import SurfaceSampler
+from flashtex.render.cameras import orbit_cameras
+from flashtex.render.gbuffer import RenderMesh, surface
+from flashtex.stage2.config import OptimizeConfig
+from flashtex.stage2.context import StepContext, surface_neighbours
+from flashtex.stage2.fill import UnseenFillTerm, nearest_points, pixels_showing, unseen_pairs
+from flashtex.stage2.loop import optimize_field
+from flashtex.stage2.reconstruction import ReconstructionTerm
+from flashtex.stage2.regularisers import AlbedoSmoothnessTerm
+from flashtex.stage2.schedule import Schedule
+from flashtex.texture.hashgrid import HashGridConfig, HashGridField
 
 RED, GREEN = (0.8, 0.1, 0.1), (0.1, 0.7, 0.2)
 
@@ -171,9 +168,9 @@ def test_fill_points_ride_on_the_step_shared_field_call(screen):
         varied.encoding.table.normal_(0.0, 1.0, generator=torch.Generator().manual_seed(3))
     term = UnseenFillTerm(cams, 10.0, pool=1024)
     ctx = StepContext(0, varied, mesh, cfg, torch.Generator().manual_seed(0))
-    ctx.cache["requests"] = {"fill": term.request(ctx)}
+    ctx.cache.requests["fill"] = term.request(ctx)
     surface_neighbours(ctx, SurfaceSampler(mesh.v_pos, mesh.t_pos_idx))
     shared = term(ctx)
     alone = StepContext(0, varied, mesh, cfg, torch.Generator())
-    alone.cache["requests"] = {"fill": ctx.cache["requests"]["fill"]}
+    alone.cache.requests["fill"] = ctx.cache.requests["fill"]
     assert shared > 1e-3 and torch.allclose(shared, term(alone), rtol=1e-5, atol=1e-7)

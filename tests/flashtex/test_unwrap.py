@@ -4,9 +4,11 @@ import numpy as np
 import pytest
 import trimesh
 
-import flashtex.unwrap as unwrap_module
-from flashtex.mesh import Mesh, load_mesh, normalize_mesh
-from flashtex.unwrap import UnwrapError, split_faces, unwrap_uv
+import flashtex.mesh.unwrap as unwrap_module
+from flashtex.mesh.load import load_mesh
+from flashtex.mesh.normalize import normalize_mesh
+from flashtex.mesh.triangle_mesh import Mesh
+from flashtex.mesh.unwrap import UnwrapError, split_faces, unwrap_uv
 
 
 def mesh_of(tm: trimesh.Trimesh) -> Mesh:

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from flashtex.uv_raster import rasterize_uv, uv_layout_is_usable
+from flashtex.texture.uv_raster import rasterize_uv, uv_layout_is_usable
 
 SQUARE_UV = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
 SQUARE_T = np.array([[0, 1, 2], [0, 2, 3]])

@@ -11,14 +11,16 @@ import torch
 import trimesh
 from comfy_inproc import guidance_module
 
-from flashtex.cameras import canonical_cameras
-from flashtex.environments import studio_environment
-from flashtex.envlight import EnvironmentLight
-from flashtex.hashgrid import HashGridConfig, HashGridField
-from flashtex.mesh import Mesh
-from flashtex.optimize import OptimizeConfig, StepContext
-from flashtex.render import RenderMesh, render_light_condition
-from flashtex.sds import SDSConfig, SDSTerm
+from flashtex.light.builtin import studio_environment
+from flashtex.light.prefiltered import EnvironmentLight
+from flashtex.mesh.triangle_mesh import Mesh
+from flashtex.render.cameras import canonical_cameras
+from flashtex.render.condition import render_light_condition
+from flashtex.render.gbuffer import RenderMesh
+from flashtex.stage2.config import OptimizeConfig
+from flashtex.stage2.context import StepContext
+from flashtex.stage2.sds import SDSConfig, SDSTerm
+from flashtex.texture.hashgrid import HashGridConfig, HashGridField
 
 
 @pytest.fixture(scope="module")
@@ -152,7 +154,8 @@ def test_model_patches_are_honoured(g, tiny):
 
 
 def test_seeded_sds_run_is_deterministic_on_cpu(g, tiny, ball):
-    from flashtex.optimize import Schedule, optimize_field
+    from flashtex.stage2.loop import optimize_field
+    from flashtex.stage2.schedule import Schedule
 
     results = []
     for _ in range(2):

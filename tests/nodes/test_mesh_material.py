@@ -8,10 +8,10 @@ import trimesh
 from graphs import export_glb, load_mesh, node
 from meshes import box_with_uv
 
-from flashtex.bake import BakedMesh, bake_field, ensure_uv
-from flashtex.gltf import encode_maps, write_glb
-from flashtex.mesh import load_mesh as load_mesh_file
-from flashtex.procedural import ProceduralField
+from flashtex.mesh.load import load_mesh as load_mesh_file
+from flashtex.texture.bake import BakedMesh, bake_field, ensure_uv
+from flashtex.texture.gltf import encode_maps, write_glb
+from flashtex.texture.procedural import ProceduralField
 
 
 def test_exported_glb_re_exports_with_the_same_maps(comfy, tmp_path):

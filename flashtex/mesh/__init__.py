@@ -1,0 +1,13 @@
+"""Triangle meshes: the type, reading files, normals, welding, UV unwrapping, surface samples.
+
+* :mod:`~flashtex.mesh.triangle_mesh`: :class:`~flashtex.mesh.triangle_mesh.Mesh` and ``MeshError``.
+* :mod:`~flashtex.mesh.header`: face counts read from file headers, before loading.
+* :mod:`~flashtex.mesh.load`: ``load_mesh`` (GLB, glTF, OBJ, PLY, STL) into normalised space.
+* :mod:`~flashtex.mesh.normalize`, :mod:`~flashtex.mesh.normals`, :mod:`~flashtex.mesh.weld`,
+  :mod:`~flashtex.mesh.tangents`: what a loaded mesh is made of.
+* :mod:`~flashtex.mesh.unwrap`: xatlas in a child process.
+* :mod:`~flashtex.mesh.surface_points`: uniform random points on the surface.
+* :mod:`~flashtex.mesh.vase`: the bundled sample mesh, built by code.
+
+Imports :mod:`flashtex.core` only.
+"""

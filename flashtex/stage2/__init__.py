@@ -1,0 +1,12 @@
+"""FlashTex stage 2: train a texture field on reference views, with score distillation optional.
+
+* :mod:`~flashtex.stage2.train`: ``train_texture``, the one call the node and the demo make.
+* :mod:`~flashtex.stage2.loop`: ``optimize_field``, the Adam loop over loss terms.
+* :mod:`~flashtex.stage2.config`, :mod:`~flashtex.stage2.context`, :mod:`~flashtex.stage2.schedule`:
+  the run's settings, what a term sees at a step, and when each kind of term runs.
+* Terms: :mod:`~flashtex.stage2.reconstruction`, :mod:`~flashtex.stage2.regularisers`,
+  :mod:`~flashtex.stage2.priors`, :mod:`~flashtex.stage2.fill`, :mod:`~flashtex.stage2.sds`.
+* :mod:`~flashtex.stage2.init_from_colors`: start a field from a file's own colours.
+
+Imports every layer below it; :mod:`flashtex.client` and the nodes sit above.
+"""

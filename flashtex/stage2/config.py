@@ -1,0 +1,52 @@
+"""The settings of a stage-2 run; defaults are the paper's and the official code's (docs/design.md)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class OptimizeConfig:
+    """Settings of the loop; defaults are the paper's / the official code's (design.md)."""
+
+    iterations: int = 400
+    lr: float = 0.01
+    resolution: int = 512
+    # Orbit jitter absorbs the misalignment of generated views; pixel jitter (a shift within the
+    # pixel, in pixels) fits each pixel's whole area, as cameras and renderers record it. Without
+    # either, the field is only ever seen at the same pixel centres and is free between them.
+    jitter_deg: float = 1.0
+    pixel_jitter: float = 1.0
+    lambda_recon: float = 1000.0
+    ssim_weight: float = 0.2
+    lambda_reg: float = 10.0
+    # Material priors (flashtex.stage2.priors): what one light cannot decide. Weights chosen
+    # by the Blender benchmark (README "Fidelity against Blender"): they took a dielectric's
+    # recovered metallic from 0.25 to 0.03 and raised held-out PSNR on every asset.
+    lambda_metallic_binary: float = 10.0
+    lambda_roughness_smooth: float = 100.0
+    lambda_bump: float = 10.0
+    # Fill of the surface no reference view sees, from the nearest seen surface
+    # (flashtex.stage2.fill): without it, a reference-only run leaves those parts as its hash grid has
+    # them. With SDS it runs in the warm-up only: then SDS paints them.
+    lambda_fill: float = 10.0
+    # Shadows in the reconstruction's forward model (flashtex.render.occlusion): for references from a
+    # path tracer or photos, whose shadows would otherwise be painted into the albedo. Off by
+    # default: LightControlNet's images follow its conditioning, which has none.
+    occlusion: bool = False
+    reg_offset: float = 0.01
+    reg_points: int = 16384
+    seed: int = 0
+    backend: str = "auto"
+
+    def validate(self) -> None:
+        if self.iterations < 1:
+            raise ValueError(f"iterations must be >= 1. Got {self.iterations}")
+        if not 16 <= self.resolution <= 2048:
+            raise ValueError(f"resolution must be in [16, 2048]. Got {self.resolution}")
+        if self.lr <= 0:
+            raise ValueError(f"lr must be > 0. Got {self.lr}")
+        if not self.lambda_fill >= 0:
+            raise ValueError(f"lambda_fill must be >= 0. Got {self.lambda_fill}")
+        if not 0 <= self.pixel_jitter <= 4:
+            raise ValueError(f"pixel_jitter must be in [0, 4] pixels. Got {self.pixel_jitter}")

@@ -1,0 +1,281 @@
+"""Score distillation (SDS) of FlashTex stage 2: a diffusion model's view of random renders.
+
+Each SDS step renders the texture field at a batch of views (three of four steps random views,
+one of four the canonical ones) under the environment light turned by a random angle, renders
+the ControlNet's conditioning image for exactly those views and that light, encodes the renders
+to latents, noises them at a diffusion time ``t`` that falls linearly from ``t_max`` to
+``t_min`` over the run, and asks the guidance for its noise prediction. The loss pulls the
+latents along ``w(t) (eps_pred - eps)`` (Poole et al. 2022) with ``w(t) = sqrt(abar) (1 - abar)``,
+the gradient clipped elementwise (design.md; the official code's settings).
+
+The diffusion model stays behind :class:`Guidance`; nothing here knows ComfyUI. Conventions:
+renders are (B, H, W, 3) float32 display sRGB in [0, 1] on a black background (as the
+conditioning images); ``t`` is the fraction of the model's training schedule in (0, 1);
+cameras as in :mod:`flashtex.render.cameras` (azimuth 0 = front, on +Z). Renders and conditioning
+images are made on the mesh's device; views, light turns and noise are drawn from the run's CPU
+generator (:mod:`flashtex.core.draws`) and the noise is moved to the latents' device.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+import torch
+import torch.nn.functional as F
+
+from ..core import draws
+from ..core.checks import check_choice
+from ..core.color import linear_to_display
+from ..render.cameras import Cameras, canonical_cameras, sample_cameras
+from ..render.condition import CONDITION_MODES, condition_image
+from ..render.gbuffer import surface
+from .context import StepContext
+from .reconstruction import render_field
+from .schedule import Schedule
+
+SHADINGS = ("pbr", "albedo")
+VIEW_NAMES = ("front", "side", "back")
+VIEW_PROMPT = "{prompt}, {view} view"  # the per-view prompt of the official code
+
+
+def view_prompts(prompt: str) -> dict[str, str]:
+    """The text of each view's prompt, by :data:`VIEW_NAMES` ("a chair, front view", ...).
+
+    Example:
+        >>> view_prompts(" a chair ")["back"]
+        'a chair, back view'
+    """
+    return {name: VIEW_PROMPT.format(prompt=prompt.strip(), view=name) for name in VIEW_NAMES}
+
+
+def shading_for(condition_mode: str | None) -> str:
+    """The shading an SDS render needs beside a ControlNet showing ``condition_mode``.
+
+    LightControlNet (``"light"``) and no ControlNet judge the render under light, so it is shaded
+    (``"pbr"``): that is what makes the texture relightable. A depth or normal ControlNet sees
+    only geometry, and renders of plain base colour (``"albedo"``) are the paper's faster variant.
+    """
+    return "pbr" if condition_mode in (None, "light") else "albedo"
+
+
+class Guidance(Protocol):
+    """What SDS needs from a diffusion model (adapters: ``nodes/_guidance.py``)."""
+
+    def encode(self, images: torch.Tensor) -> torch.Tensor:
+        """(B, H, W, 3) display sRGB in [0, 1] -> (B, C, h, w) float32 latents in the space the
+        denoiser works in; differentiable with respect to ``images``."""
+        ...
+
+    def alpha_bar(self, t: float) -> float:
+        """The signal fraction abar in (0, 1) of the model's noise schedule at time ``t``."""
+        ...
+
+    def predict_noise(
+        self,
+        latents: torch.Tensor,
+        t: float,
+        noise: torch.Tensor,
+        control_image: torch.Tensor | None,
+        control_strength: float,
+        view_names: list[str] | None,
+    ) -> torch.Tensor:
+        """The classifier-free-guided noise prediction for ``latents`` noised with ``noise`` at
+        time ``t`` (both (B, C, h, w)), with the ControlNet (if any) shown ``control_image``
+        (B, H, W, 3) in [0, 1] at ``control_strength``; ``view_names`` picks a per-view prompt
+        (one of :data:`VIEW_NAMES` each) or None. Returns (B, C, h, w) float32; no gradient."""
+        ...
+
+
+@dataclass(frozen=True)
+class SDSConfig:
+    """SDS settings; defaults are the paper's / the official code's (design.md).
+
+    Attributes:
+        condition_mode: the conditioning image the ControlNet takes (``"light"``, ``"depth"``,
+            ``"normal"``, from :data:`flashtex.render.condition.CONDITION_MODES`) or None without one.
+        shading: ``"pbr"`` renders under the light (relightable), ``"albedo"`` renders base
+            colour only (the faster depth-ControlNet variant).
+        canonical_every: every n-th SDS step uses the canonical views (4: a quarter of them).
+    """
+
+    lambda_sds: float = 1.0
+    batch_size: int = 4
+    t_max: float = 0.1
+    t_min: float = 0.02
+    grad_clip: float = 0.1
+    control_strength_start: float = 1.0
+    control_strength_end: float = 0.0
+    canonical_every: int = 4
+    elevation_std_deg: float = 15.0
+    distance_range: tuple[float, float] = (4.0, 5.0)
+    fov_range_deg: tuple[float, float] = (20.0, 30.0)
+    condition_mode: str | None = "light"
+    shading: str = "pbr"
+    view_prompts: bool = False
+
+    @staticmethod
+    def for_condition(condition_mode: str | None, **settings) -> SDSConfig:
+        """The settings for a ControlNet showing ``condition_mode`` (or None): the shading follows
+        the mode (:func:`shading_for`); ``settings`` are the other fields."""
+        return SDSConfig(condition_mode=condition_mode, shading=shading_for(condition_mode), **settings)
+
+    def validate(self) -> None:
+        if not 0.0 < self.t_min <= self.t_max < 1.0:
+            raise ValueError(f"need 0 < t_min <= t_max < 1. Got t_min={self.t_min}, t_max={self.t_max}")
+        if self.batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1. Got {self.batch_size}")
+        if self.grad_clip < 0:
+            raise ValueError(f"grad_clip must be >= 0 (0 turns clipping off). Got {self.grad_clip}")
+        if self.canonical_every < 0:
+            raise ValueError(f"canonical_every must be >= 0 (0: never). Got {self.canonical_every}")
+        if self.condition_mode is not None:
+            check_choice("condition_mode", self.condition_mode, CONDITION_MODES)
+        check_choice("shading", self.shading, SHADINGS)
+
+
+def annealed(progress: float, start: float, end: float) -> float:
+    """Linear from ``start`` at progress 0 to ``end`` at progress 1 (progress clamped to [0, 1]).
+
+    Example:
+        >>> round(annealed(0.5, 0.1, 0.02), 6)
+        0.06
+    """
+    p = min(max(progress, 0.0), 1.0)
+    return start + (end - start) * p
+
+
+def sds_weight(alpha_bar: float) -> float:
+    """w(t) = sqrt(abar) (1 - abar), the official code's weighting.
+
+    Raises:
+        ValueError: ``alpha_bar`` outside (0, 1].
+    """
+    if not 0.0 < alpha_bar <= 1.0:
+        raise ValueError(f"alpha_bar must be in (0, 1]. Got {alpha_bar}")
+    return math.sqrt(alpha_bar) * (1.0 - alpha_bar)
+
+
+def view_names(cameras: Cameras) -> list[str]:
+    """Per camera: "front" within 45 deg of azimuth 0, "back" within 45 deg of 180, else "side"."""
+    az = torch.remainder(cameras.azimuth_deg + 180.0, 360.0) - 180.0  # (-180, 180]
+    names = []
+    for a in az.abs().tolist():
+        names.append("front" if a < 45.0 else "back" if a > 135.0 else "side")
+    return names
+
+
+def sds_loss(
+    latents: torch.Tensor, eps_pred: torch.Tensor, noise: torch.Tensor, weight: float, grad_clip: float
+) -> torch.Tensor:
+    """A scalar whose gradient with respect to ``latents`` is ``clip(w (eps_pred - noise)) / B``.
+
+    Args:
+        latents: (B, C, h, w) with gradient; eps_pred, noise: (B, C, h, w), no gradient needed.
+        grad_clip: elementwise bound of the gradient, 0 for none.
+
+    Returns:
+        () float32 scalar (NaN/inf in the residual count as 0).
+
+    Raises:
+        ValueError: the three shapes differ.
+    """
+    if latents.shape != eps_pred.shape or latents.shape != noise.shape:
+        raise ValueError(
+            f"latents, eps_pred and noise need one shape. Got {tuple(latents.shape)}, "
+            f"{tuple(eps_pred.shape)}, {tuple(noise.shape)}"
+        )
+    grad = weight * (eps_pred.float() - noise.float()).to(latents.device)
+    grad = torch.nan_to_num(grad, nan=0.0, posinf=0.0, neginf=0.0)
+    if grad_clip > 0:
+        grad = grad.clamp(-grad_clip, grad_clip)
+    target = (latents.float() - grad).detach()
+    return 0.5 * F.mse_loss(latents.float(), target, reduction="sum") / latents.shape[0]
+
+
+class SDSTerm:
+    """lambda_sds * SDS loss at random views, a :class:`flashtex.stage2.context.LossTerm` of kind "sds".
+
+    Args:
+        guidance: the diffusion model (:class:`Guidance`).
+        light: the environment light (:class:`flashtex.light.prefiltered.EnvironmentLight`); each step
+            turns it by U(0, 360) degrees about +Y.
+        config: :class:`SDSConfig`.
+        canonical: the views of the canonical steps (default FlashTex's four).
+
+    After each call, ``last_render`` holds the (B, H, W, 3) render and ``last_condition`` the
+    conditioning images, both detached, and ``last_t`` the diffusion time used.
+    """
+
+    name = "sds"
+    kind = "sds"
+
+    def __init__(
+        self, guidance: Guidance, light, config: SDSConfig | None = None, canonical: Cameras | None = None
+    ) -> None:
+        self.guidance = guidance
+        self.light = light
+        self.config = config or SDSConfig()
+        self.config.validate()
+        self.canonical = canonical if canonical is not None else canonical_cameras()
+        self.calls = 0
+        self.last_render: torch.Tensor | None = None
+        self.last_condition: torch.Tensor | None = None
+        self.last_t: float | None = None
+
+    def cameras(self, call: int, generator: torch.Generator) -> Cameras:
+        """The views of the ``call``-th SDS step: canonical every ``canonical_every``-th, else
+        random (CPU cameras; the renderer moves them)."""
+        cfg = self.config
+        seed = draws.integer(generator, 2**31 - 1)
+        if cfg.canonical_every and call % cfg.canonical_every == cfg.canonical_every - 1:
+            return self.canonical
+        return sample_cameras(
+            cfg.batch_size,
+            seed,
+            elevation_std_deg=cfg.elevation_std_deg,
+            distance_range=cfg.distance_range,
+            fov_range_deg=cfg.fov_range_deg,
+        )
+
+    def progress(self, ctx: StepContext) -> float:
+        """Fraction of the SDS part of the run done: 0 at the end of warm-up, 1 at the last step
+        (:meth:`flashtex.stage2.schedule.Schedule.progress`)."""
+        return (ctx.schedule or Schedule()).progress(ctx.step, ctx.config.iterations)
+
+    def render(self, ctx: StepContext, cameras: Cameras, light) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """The field at ``cameras`` ((B, H, W, 3) display sRGB, with gradient) and the condition."""
+        cfg, res = self.config, ctx.config.resolution
+        with torch.no_grad():
+            surf = surface(ctx.mesh, cameras, res, res, ctx.config.backend)
+            condition = None
+            if cfg.condition_mode:
+                condition = condition_image(surf, cameras, light, cfg.condition_mode)
+        if cfg.shading == "pbr":
+            rgb, _ = render_field(ctx.field, surf, light)
+        else:
+            rgb = ctx.field(surf.points[surf.mask])["albedo"]
+        image = rgb.new_zeros(*surf.mask.shape, 3)
+        image = image.masked_scatter(surf.mask[..., None].expand_as(image), linear_to_display(rgb))
+        return image, condition
+
+    def __call__(self, ctx: StepContext) -> torch.Tensor | None:
+        cfg = self.config
+        if cfg.lambda_sds <= 0:
+            return None
+        call, self.calls = self.calls, self.calls + 1
+        cameras = self.cameras(call, ctx.generator)
+        light = self.light.rotated(draws.uniform(ctx.generator, 0.0, 360.0))
+        image, condition = self.render(ctx, cameras, light)
+        latents = self.guidance.encode(image)
+        progress = self.progress(ctx)
+        t = annealed(progress, cfg.t_max, cfg.t_min)
+        strength = annealed(progress, cfg.control_strength_start, cfg.control_strength_end)
+        noise = draws.normal(latents.shape, ctx.generator, latents.device)
+        names = view_names(cameras) if cfg.view_prompts else None
+        with torch.no_grad():
+            eps = self.guidance.predict_noise(latents.detach(), t, noise, condition, strength, names)
+        self.last_render, self.last_condition, self.last_t = image.detach(), condition, t
+        weight = sds_weight(self.guidance.alpha_bar(t))
+        return cfg.lambda_sds * sds_loss(latents, eps, noise, weight, cfg.grad_clip)
