@@ -91,3 +91,18 @@ def speed_up(graph: dict) -> dict:
             if name in n["inputs"] and not isinstance(n["inputs"][name], list):
                 n["inputs"][name] = value
     return graph
+
+
+def model_free_workflow() -> dict:
+    """A batch workflow that needs no model: mesh, hash grid, bake, export, and a titled prompt."""
+    return {
+        "1": load_mesh("placeholder.obj"),
+        "4": hash_grid(seed=1),
+        "6": bake_uv(["1", 0], ["4", 0], resolution=512),
+        "7": export_glb(["6", 0], "flashtex/placeholder"),
+        "8": {
+            **node("PrimitiveStringMultiline", value="workflow text"),
+            "_meta": {"title": "Positive prompt"},
+        },
+        "9": node("PreviewAny", source=["8", 0]),
+    }

@@ -1,4 +1,4 @@
-"""The Ray backend's fault scenarios, run by tests/test_ray_queue.py inside a private network
+"""The Ray backend's fault scenarios, run by tests/client/test_ray_queue.py inside a private network
 namespace (``unshare -n``: only 127.0.0.1), where Ray and every ComfyUI it starts stay on loopback.
 
     python tests/ray_scenario.py WORKDIR fault|resume

@@ -17,9 +17,18 @@ import pytest
 import flashtex
 
 # __main__ runs the command line when imported.
-MODULES = sorted(
+ALL_MODULES = sorted(
     m.name for m in pkgutil.walk_packages(flashtex.__path__, "flashtex.") if not m.name.endswith(".__main__")
 )
+
+
+def has_examples(name: str) -> bool:
+    finder = doctest.DocTestFinder()
+    return any(t.examples for t in finder.find(importlib.import_module(name), name))
+
+
+# Only modules with examples are tests of their own: one without would pass having checked nothing.
+MODULES = [name for name in ALL_MODULES if has_examples(name)]
 
 
 def run_examples(module: types.ModuleType) -> tuple[int, int, str]:
@@ -45,9 +54,10 @@ def test_the_library_has_examples_and_every_module_is_listed():
         for p in root.rglob("*.py")
         if p.name != "__main__.py"
     } - {"flashtex.__init__", "flashtex"}
-    assert set(MODULES) == on_disk
+    assert set(ALL_MODULES) == on_disk
     attempted = sum(run_examples(importlib.import_module(n))[1] for n in MODULES)
     assert attempted >= 60, attempted
+    assert len(MODULES) >= 20, MODULES
 
 
 def test_a_wrong_example_fails():

@@ -17,6 +17,16 @@ def resolve_inside(root: str | os.PathLike, relative: str) -> str:
 
     Raises:
         PathError: absolute paths, ``..`` escapes, or links that point outside ``root``.
+
+    Example:
+        >>> import tempfile
+        >>> root = tempfile.mkdtemp()
+        >>> resolve_inside(root, "3d/vase.glb") == os.path.join(os.path.realpath(root), "3d", "vase.glb")
+        True
+        >>> resolve_inside(root, "../secret.glb")
+        Traceback (most recent call last):
+        ...
+        flashtex.core.paths.PathError: '../secret.glb' points outside the folder
     """
     root_real = os.path.realpath(root)
     if os.path.isabs(relative):

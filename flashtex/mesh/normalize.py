@@ -48,6 +48,16 @@ def normalize_mesh(v_pos: np.ndarray, up_axis: str = "+Y") -> tuple[np.ndarray, 
         (V, 3) float32 normalised positions and the (4, 4) float64 ``to_world`` matrix
         (scale and translation only: the up-axis rotation is kept, so the result is +Y up).
 
+    Example:
+        A +Z-up box 4 units tall standing on the ground comes out +Y up, centred, at most 1:
+
+        >>> box = np.array([[0, 0, 0], [2, 1, 4], [2, 0, 0], [0, 1, 4]], dtype=np.float64)
+        >>> v, to_world = normalize_mesh(box, "+Z")
+        >>> v.min(0).tolist(), v.max(0).tolist()
+        ([-0.5, -1.0, -0.25], [0.5, 1.0, 0.25])
+        >>> np.diag(to_world).tolist()
+        [2.0, 2.0, 2.0, 1.0]
+
     Raises:
         MeshError: if the mesh has zero extent.
     """

@@ -49,6 +49,19 @@ def weld_vertices(
     Returns:
         (V', 3) positions, (F, 3) int64 indices, (V', 2) UVs or None, (V', 3) normals or None
         (the input dtypes, rows of the first vertex of each merged group).
+
+    Example:
+        Two triangles of a square, each with its own three vertices (as STL stores them), share
+        an edge once welded; with a normal each, the shared edge stays split (a crease):
+
+        >>> v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 0, 0], [1, 1, 0], [0, 1, 0]], np.float32)
+        >>> f = np.arange(6).reshape(2, 3)
+        >>> v2, f2, _, _ = weld_vertices(v, f)
+        >>> len(v2), f2.tolist()
+        (4, [[0, 2, 3], [0, 3, 1]])
+        >>> n = np.repeat(np.eye(3, dtype=np.float32)[[2, 1]], 3, axis=0)  # one normal per triangle
+        >>> len(weld_vertices(v, f, v_nrm=n)[0])
+        6
     """
     keep, t_new = weld_indices(v_pos, t_pos_idx, v_uv, v_nrm)
     return v_pos[keep], t_new, None if v_uv is None else v_uv[keep], None if v_nrm is None else v_nrm[keep]

@@ -18,6 +18,17 @@ def split_grid(sheet: torch.Tensor, rows: int = 2, cols: int = 2) -> torch.Tenso
     Raises:
         ValueError: H not divisible by ``rows`` or W by ``cols`` (the message gives the nearest
             sizes that work), or rows/cols < 1.
+
+    Example:
+        A 2x2 sheet of 512^2 views (the reference grid) gives 4 views, top-left first:
+
+        >>> sheet = torch.zeros(1, 1024, 1024, 3)
+        >>> sheet[:, :512, 512:] = 1.0  # the top-right tile
+        >>> views = split_grid(sheet)
+        >>> views.shape, [float(v.mean()) for v in views]
+        (torch.Size([4, 512, 512, 3]), [0.0, 1.0, 0.0, 0.0])
+        >>> bool((combine_grid(views) == sheet).all())
+        True
     """
     check_shape("sheet", sheet, ("B", "H", "W", "C"))
     if rows < 1 or cols < 1:

@@ -11,7 +11,7 @@ whole table.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Literal, Protocol
+from typing import Protocol
 
 import torch
 
@@ -19,13 +19,8 @@ from ..core import draws
 from ..mesh.surface_points import SurfaceSampler
 from ..render.gbuffer import RenderMesh
 from .config import OptimizeConfig
+from .schedule import Schedule, TermKind
 
-if TYPE_CHECKING:
-    from .schedule import Schedule
-
-# What a term is to the schedule: reconstruction, score distillation, a regulariser (every step)
-# or the fill of what no reference sees (:class:`flashtex.stage2.schedule.Schedule`).
-TermKind = Literal["recon", "sds", "reg", "fill"]
 Outputs = dict[str, torch.Tensor]  # a field's outputs at P points, each (P, C)
 
 

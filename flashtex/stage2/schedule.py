@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
-from .context import TermKind
+# What a term is to the schedule: reconstruction, score distillation, a regulariser (every step)
+# or the fill of what no reference sees.
+TermKind = Literal["recon", "sds", "reg", "fill"]
 
 
 @dataclass(frozen=True)
@@ -25,6 +28,15 @@ class Schedule:
             raise ValueError(f"warmup must be >= 0. Got {self.warmup}")
 
     def active(self, kind: TermKind, step: int) -> bool:
+        """Whether terms of ``kind`` run at ``step`` (0-based).
+
+        Example:
+            With SDS, 2 warm-up steps of reconstruction (and fill), then SDS and reconstruction:
+
+            >>> s = Schedule(warmup=2, alternate=True)
+            >>> [[k for k in ("recon", "sds", "fill") if s.active(k, step)] for step in range(5)]
+            [['recon', 'fill'], ['recon', 'fill'], ['sds'], ['recon'], ['sds']]
+        """
         if kind == "reg":
             return True
         if kind == "fill":

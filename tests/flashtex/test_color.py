@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from flashtex.core.color import linear_to_srgb, linear_to_srgb_torch, srgb_to_linear
+from flashtex.core.color import linear_to_display, linear_to_srgb, linear_to_srgb_torch, srgb_to_linear
 
 # (linear, sRGB) pairs from the IEC 61966-2-1 formulas, written out by hand.
 KNOWN = [
@@ -85,3 +85,12 @@ def test_torch_gradient_is_finite_and_matches_the_derivative():
 def test_torch_gradcheck():
     x = torch.tensor([0.001, 0.002, 0.01, 0.2, 0.7, 0.95], dtype=torch.float64, requires_grad=True)
     assert torch.autograd.gradcheck(linear_to_srgb_torch, (x,))
+
+
+def test_display_is_the_clamped_transfer_after_exposure():
+    x = torch.tensor([-1.0, 0.05, 0.1, 0.2, 5.0], dtype=torch.float64)
+    torch.testing.assert_close(linear_to_display(x), linear_to_srgb_torch(x.clamp(0, 1)), atol=1e-7, rtol=0)
+    torch.testing.assert_close(linear_to_display(x, exposure=2.0), linear_to_display(2.0 * x))
+    torch.testing.assert_close(linear_to_display(x, exposure=0.0), torch.zeros(5, dtype=torch.float64))
+    y = linear_to_display(torch.rand(2, 4, 5, 3))
+    assert y.shape == (2, 4, 5, 3) and y.dtype == torch.float32 and bool(((y >= 0) & (y <= 1)).all())

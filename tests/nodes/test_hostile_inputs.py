@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import json
 import math
-import time
+from pathlib import Path
 
 import pytest
 import trimesh
@@ -160,11 +160,25 @@ def test_refusals_leave_earlier_results_and_the_server_runs_on(comfy, ready):
     assert again.ok and again.outputs["7"]["images"], again.error_text()
 
 
-def timed(comfy, graph: dict) -> tuple[PromptResult, float]:
-    start = time.monotonic()
+def peak_rss_mib(pid: int) -> float:
+    """The process's peak resident memory (``VmHWM``) in MiB."""
+    status = Path(f"/proc/{pid}/status").read_text()
+    return int(status.split("VmHWM:")[1].split()[0]) / 1024
+
+
+def refused(comfy, graph: dict) -> tuple[PromptResult, float]:
+    """Run ``graph``, and how far the server's peak memory rose meanwhile, in MiB (the peak is
+    reset first): a refusal before the work allocates nothing much; the work itself would need
+    gigabytes. A memory check, not a clock, so a loaded machine cannot fail it."""
+    Path(f"/proc/{comfy.pid}/clear_refs").write_text("5")  # reset VmHWM to the current RSS
+    before = peak_rss_mib(comfy.pid)
     answer, result = queue_json(comfy, graph)
     assert not answer.get("node_errors") and result is not None, answer
-    return result, time.monotonic() - start
+    return result, peak_rss_mib(comfy.pid) - before
+
+
+# Far below what any of the refused jobs would allocate (from 2.5 GB to over 100 GB).
+NOTHING_MUCH_MIB = 256
 
 
 BUDGET = "needs about"
@@ -176,23 +190,23 @@ def test_5000_views_at_tile_2048_are_refused_by_the_budget(comfy, ready):
         azimuths_deg=", ".join(str(i % 360) for i in range(5000)), elevations_deg="10"
     )
     graph["8"]["inputs"].update(tile_size=2048, grid_rows=8)
-    result, seconds = timed(comfy, graph)
+    result, grown = refused(comfy, graph)
     assert result.error["node_id"] == "8", result.error
     message = result.error["exception_message"]
     assert message.startswith("FlashTex RenderLightCondition: 5000 views at 2048x2048"), message
     assert BUDGET in message and "is free; lower the number of views, tile_size or supersample" in message
-    assert seconds < 5, seconds
+    assert grown < NOTHING_MUCH_MIB, grown
     assert comfy.run(ready).ok
 
 
 def test_360_frame_turntable_at_2048_is_refused_by_the_budget(comfy, ready):
     graph = json.loads(json.dumps(ready))
     graph["6"]["inputs"].update(frames=360, size=2048)
-    result, seconds = timed(comfy, graph)
+    result, grown = refused(comfy, graph)
     message = result.error["exception_message"]
     assert message.startswith("FlashTex RenderTurntable: 360 frames at 2048x2048 needs about"), message
     assert "lower frames or size" in message
-    assert seconds < 5, seconds
+    assert grown < NOTHING_MUCH_MIB, grown
     assert comfy.run(ready).ok
 
 
@@ -206,15 +220,15 @@ def test_a_large_mesh_under_a_50_million_face_limit_is_refused_by_the_budget(com
         f.truncate(84 + 50 * faces)
     graph = export_graph(load_mesh(path.name, max_faces=50_000_000), "flashtex/huge")
     try:
-        result, seconds = timed(comfy, graph)
+        result, grown = refused(comfy, graph)
         message = result.error["exception_message"]
         assert message.startswith("FlashTex LoadMesh: loading 50000000 triangles needs about"), message
         assert "of RAM" in message and "decimate" in message
-        assert seconds < 5, seconds
+        assert grown < NOTHING_MUCH_MIB, grown
         graph["1"]["inputs"]["max_faces"] = 1000  # the face limit is still checked first, as quickly
-        result, seconds = timed(comfy, graph)
+        result, grown = refused(comfy, graph)
         assert "has 50000000 triangles, over the limit of 1000" in result.error["exception_message"]
-        assert seconds < 5, seconds
+        assert grown < NOTHING_MUCH_MIB, grown
     finally:
         path.unlink()
 

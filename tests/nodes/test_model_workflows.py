@@ -4,7 +4,7 @@ checkpoint as both v1-5-pruned-emaonly and DreamShaper_8_pruned, a full-size dif
 ControlNet as lightcontrolnet.safetensors, a single-file .pth ControlNet as the depth one, TAESD
 in vae_approx). Only sizes and step counts are lowered; the files themselves are not edited.
 
-A separate server: the session one must keep lacking these files (tests/test_batch.py checks the
+A separate server: the session one must keep lacking these files (tests/client/test_batch.py checks the
 missing-file report against it).
 """
 

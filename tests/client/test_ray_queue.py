@@ -16,11 +16,11 @@ from pathlib import Path
 
 import pytest
 import trimesh
+from comfy_server import REPO
 from gltf_check import validate
-from test_batch import model_free_workflow
+from graphs import model_free_workflow
 
-REPO = Path(__file__).resolve().parents[1]
-SCENARIO = Path(__file__).with_name("ray_scenario.py")
+SCENARIO = REPO / "tests" / "ray_scenario.py"
 JOBS = 6
 
 pytest.importorskip("ray", reason="Ray is a test dependency (requirements-dev.txt): run scripts/setup.sh")

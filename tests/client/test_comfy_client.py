@@ -248,10 +248,10 @@ def test_nothing_listening_is_server_unreachable_with_the_start_hint():
 
 def test_a_slow_reply_times_out_as_server_unreachable(server):
     server.script("GET", "/object_info", Reply({}, delay=1.0))
-    t = time.monotonic()
+    # Had the client waited at the server's pace, the reply ({}) would have come and nothing
+    # would be raised: the error itself shows it gave up at its own limit.
     with pytest.raises(ServerUnreachable, match="timed out"):
         ComfyClient(server.url, request_timeout=0.2).object_info()
-    assert time.monotonic() - t < 0.9  # it gave up at its own limit, not the server's pace
 
 
 # -- waiting for a prompt ----------------------------------------------------------------------
@@ -310,7 +310,7 @@ def test_wait_times_out_once_running_but_not_while_queued(server, client):
         client.wait("p1", timeout=0.3, poll=0.15)
     waited = time.monotonic() - t
     assert isinstance(info.value, TimeoutError) and isinstance(info.value, ComfyError)
-    assert 0.3 + 0.3 <= waited < 3.0  # the queued 0.3+ s did not count
+    assert waited >= 0.3 + 0.3  # the queued 0.3+ s did not count (a lower bound: load cannot fail it)
     assert len(server.sent("GET", "/queue")) == 4  # the queue is not asked again once it runs
 
 

@@ -3,7 +3,7 @@
 The workflow needs no model files and takes about a second a job: LoadMesh -> HashGridTexture
 (seeded) -> BakeUV -> ExportGLB, plus a String primitive titled "Positive prompt" shown by a
 PreviewAny node, so each job's prompt text comes back in /history. (The stage-2 chain through
-SDSOptimize is tested in tests/nodes; the patching of its inputs in tests/flashtex/test_batch_patch.py.)
+SDSOptimize is tested in tests/nodes; the patching of its inputs in tests/client/test_batch_patch.py.)
 """
 
 from __future__ import annotations
@@ -21,26 +21,12 @@ import requests
 import trimesh
 from comfy_server import REPO, ComfyServer, free_port
 from gltf_check import validate
-from graphs import bake_uv, export_glb, hash_grid, load_mesh, node
+from graphs import hash_grid, load_mesh, model_free_workflow, node
 
 from flashtex.cli import main
 from flashtex.client import local, texture
 
 PROMPTS = ("a wooden chair", "rusty metal")
-
-
-def model_free_workflow() -> dict:
-    return {
-        "1": load_mesh("placeholder.obj"),
-        "4": hash_grid(seed=1),
-        "6": bake_uv(["1", 0], ["4", 0], resolution=512),
-        "7": export_glb(["6", 0], "flashtex/placeholder"),
-        "8": {
-            **node("PrimitiveStringMultiline", value="workflow text"),
-            "_meta": {"title": "Positive prompt"},
-        },
-        "9": node("PreviewAny", source=["8", 0]),
-    }
 
 
 @pytest.fixture(scope="module")
