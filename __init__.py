@@ -1,8 +1,11 @@
 """FlashTex node pack for ComfyUI: relightable PBR mesh texturing from a text prompt.
 
 ComfyUI loads this file as the pack's entry point (V3 extension API: ``comfy_entrypoint``).
-The maths lives in ``flashtex/``, which never imports ComfyUI; ``nodes/`` adapts it.
+The maths lives in ``flashtex/``, which never imports ComfyUI; ``nodes/`` adapts it, and ``web/``
+holds the frontend extension (upload buttons, mesh drop on the canvas) that ComfyUI serves.
 """
+
+WEB_DIRECTORY = "./web"
 
 try:
     from comfy_api.latest import ComfyExtension, io

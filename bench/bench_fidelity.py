@@ -33,7 +33,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from fidelity_cases import back_project, benchmark_cases, held_out_cameras, psnr_ssim
 
 from flashtex.core.color import linear_to_display
-from flashtex.demo import reference_views  # noqa: E402
 from flashtex.light.builtin import outdoor_environment, studio_environment
 from flashtex.light.prefiltered import EnvironmentLight
 from flashtex.render.cameras import canonical_cameras
@@ -41,6 +40,7 @@ from flashtex.render.gbuffer import (
     RenderMesh,
     material_from_field,
     material_from_maps,
+    render_views,  # noqa: E402
     shade_surface,
     surface,
 )
@@ -121,7 +121,7 @@ def main() -> None:
         t0 = time.perf_counter()
         mesh = ensure_uv(mesh, "auto", args.texture)
         rm = RenderMesh.from_mesh(mesh)
-        refs = reference_views(rm, truth, cams, train_light, R)
+        refs = render_views(rm, truth, cams, train_light, R)
         result = optimize_field(
             HashGridField(),
             rm,

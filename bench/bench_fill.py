@@ -23,11 +23,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from fidelity_cases import benchmark_cases  # noqa: E402
 
-from flashtex.demo import reference_views  # noqa: E402
 from flashtex.light.builtin import studio_environment
 from flashtex.light.prefiltered import EnvironmentLight
 from flashtex.render.cameras import canonical_cameras
-from flashtex.render.gbuffer import RenderMesh
+from flashtex.render.gbuffer import (
+    RenderMesh,
+    render_views,  # noqa: E402
+)
 from flashtex.stage2.config import OptimizeConfig
 from flashtex.stage2.fill import unseen_pairs
 from flashtex.stage2.train import train_texture
@@ -46,7 +48,7 @@ def main() -> None:
     rm = RenderMesh.from_mesh(mesh)
     light = EnvironmentLight(studio_environment(64))
     cams, R = canonical_cameras(), args.resolution
-    refs = reference_views(rm, truth, cams, light, R)
+    refs = render_views(rm, truth, cams, light, R)
     pairing = []
     for _ in range(args.repeats):
         t0 = time.perf_counter()

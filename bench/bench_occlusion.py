@@ -21,12 +21,14 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from flashtex.demo import reference_views  # noqa: E402
 from flashtex.light.builtin import studio_environment
 from flashtex.light.prefiltered import EnvironmentLight
 from flashtex.mesh.vase import vase_mesh
 from flashtex.render.cameras import canonical_cameras
-from flashtex.render.gbuffer import RenderMesh
+from flashtex.render.gbuffer import (
+    RenderMesh,
+    render_views,  # noqa: E402
+)
 from flashtex.render.occlusion import ViewOcclusion
 from flashtex.stage2.config import OptimizeConfig
 from flashtex.stage2.train import train_texture
@@ -44,7 +46,7 @@ def main() -> None:
     mesh = ensure_uv(vase_mesh(), "auto", 1024)
     rm = RenderMesh.from_mesh(mesh)
     cams, light = canonical_cameras(), EnvironmentLight(studio_environment())
-    refs = reference_views(rm, ProceduralField("stripes", 5.0), cams, light, args.resolution)
+    refs = render_views(rm, ProceduralField("stripes", 5.0), cams, light, args.resolution)
     off = OptimizeConfig(iterations=args.iterations, resolution=args.resolution)
     on = replace(off, occlusion=True)
     times: dict[str, list[float]] = {"off": [], "on": [], "set-up": []}

@@ -20,12 +20,14 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from flashtex.demo import reference_views  # noqa: E402
 from flashtex.light.builtin import studio_environment
 from flashtex.light.prefiltered import EnvironmentLight
 from flashtex.mesh.vase import vase_mesh
 from flashtex.render.cameras import canonical_cameras
-from flashtex.render.gbuffer import RenderMesh
+from flashtex.render.gbuffer import (
+    RenderMesh,
+    render_views,  # noqa: E402
+)
 from flashtex.stage2.config import OptimizeConfig
 from flashtex.stage2.train import train_texture
 from flashtex.texture.bake import ensure_uv
@@ -42,7 +44,7 @@ def main() -> None:
     torch.set_num_threads(torch.get_num_threads())
     mesh = ensure_uv(vase_mesh(), "auto", 1024)
     cams, light = canonical_cameras(), EnvironmentLight(studio_environment())
-    refs = reference_views(
+    refs = render_views(
         RenderMesh.from_mesh(mesh), ProceduralField("stripes", 5.0), cams, light, args.resolution
     )
     on = OptimizeConfig(iterations=args.iterations, resolution=args.resolution)

@@ -18,7 +18,7 @@ from .light.prefiltered import EnvironmentLight
 from .mesh.triangle_mesh import Mesh
 from .mesh.vase import vase_mesh
 from .render.cameras import canonical_cameras
-from .render.gbuffer import RenderMesh, material_from_field, material_from_maps, shade_surface, surface
+from .render.gbuffer import RenderMesh, material_from_maps, render_views, shade_surface, surface
 from .render.turntable import render_turntable
 from .stage2.config import OptimizeConfig
 from .stage2.train import train_texture
@@ -26,13 +26,6 @@ from .texture.bake import BakedMesh, bake_field, ensure_uv
 from .texture.gltf import write_glb
 from .texture.hashgrid import HashGridConfig, HashGridField
 from .texture.procedural import ProceduralField
-
-
-def reference_views(mesh: RenderMesh, field, cameras, light, resolution: int) -> torch.Tensor:
-    """Display-sRGB renders (N, R, R, 3) of ``field`` on ``mesh``: stand-ins for stage-1 images."""
-    with torch.no_grad():
-        surf = surface(mesh, cameras, resolution, resolution)
-        return linear_to_display(shade_surface(surf, material_from_field(field, surf), light))
 
 
 def run_demo(
@@ -57,7 +50,7 @@ def run_demo(
     light = default_light().to(device)
     cams = canonical_cameras()
     truth = ProceduralField("stripes", frequency=5.0, roughness=0.35, metallic=0.0)
-    refs = reference_views(rm, truth, cams, light, resolution)
+    refs = render_views(rm, truth, cams, light, resolution)
     log(
         f"[flashtex] {mesh.name}: {mesh.num_faces} triangles, 4 reference views at {resolution}^2 on {device}"
     )

@@ -10,7 +10,12 @@ from .light_controlnet import LightControlNetApply
 from .load_mesh import LoadMesh
 from .mesh_material import MeshMaterial
 from .procedural_texture import ProceduralTexture
+from .render_views import RenderViews
+from .sds_guidance import SDSGuidance
 from .sds_optimize import SDSOptimize
+from .sds_optimize_legacy import SDSOptimizeLegacy
+from .stage2_settings import Stage2SettingsNode
+from .text_encode import TextEncode
 from .turntable import RenderTurntable
 from .views import Views
 
@@ -24,8 +29,13 @@ NODES = [
     GridSplit,
     GridCombine,
     ProceduralTexture,
+    RenderViews,
     HashGridTexture,
+    TextEncode,
+    SDSGuidance,
+    Stage2SettingsNode,
     SDSOptimize,
+    SDSOptimizeLegacy,
     BakeUV,
     ExportGLB,
     RenderTurntable,

@@ -64,19 +64,22 @@ def keep_device():
     return comfy.model_management.intermediate_device()
 
 
-def progress(total: int) -> Callable[[int, int], None]:
-    """An ``on_step(done, total)`` callback that drives ComfyUI's progress bar.
+def progress(total: int) -> Callable[..., None]:
+    """An ``on_step(done, total, preview=None)`` callback that drives ComfyUI's progress bar;
+    ``preview`` is an optional (H, W, 3) display image shown on the node.
 
     Each update also raises ComfyUI's interrupt exception when the user pressed cancel.
     """
     import comfy.model_management
     import comfy.utils
 
+    from ..flashtex.core.preview import to_pil
+
     bar = comfy.utils.ProgressBar(total)
 
-    def on_step(done: int, total_now: int) -> None:
+    def on_step(done: int, total_now: int, preview=None) -> None:
         comfy.model_management.throw_exception_if_processing_interrupted()
-        bar.update_absolute(done, total_now)
+        bar.update_absolute(done, total_now, None if preview is None else ("JPEG", to_pil(preview), 512))
 
     return on_step
 
@@ -84,3 +87,5 @@ def progress(total: int) -> Callable[[int, int], None]:
 LIGHT = io.Custom("FLASHTEX_LIGHT")
 VIEWS = io.Custom("FLASHTEX_VIEWS")
 CONTROL = io.Custom("FLASHTEX_SDS_CONTROL")
+SDS_GUIDANCE = io.Custom("FLASHTEX_SDS_GUIDANCE")
+STAGE2_SETTINGS = io.Custom("FLASHTEX_STAGE2_SETTINGS")

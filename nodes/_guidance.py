@@ -22,6 +22,9 @@ import comfy.samplers
 import torch
 
 SUPPORTED_LATENTS = (comfy.latent_formats.SD15, comfy.latent_formats.SDXL)
+# Where FlashTex TextEncode keeps the encodings of the per-view prompts in the conditioning's
+# options; ComfyUI's samplers and conditioning nodes carry unknown keys along untouched.
+VIEW_PROMPTS_KEY = "flashtex_view_prompts"
 # Parts of a VAE model that encoding does not use (SD's AutoencoderKL, TAESD), left out of the copy.
 DECODER_PARTS = ("decoder", "post_quant_conv", "taesd_decoder")
 
@@ -87,6 +90,31 @@ def apply_controlnet(
         out.append(cond)
     control.applied = list(made.values())
     return out[0], out[1]
+
+
+def encode_view_prompts(clip, view_texts: dict[str, str]) -> dict[str, list]:
+    """CONDITIONING per SDS view name, from each view's prompt text
+    (:func:`flashtex.stage2.sds.view_prompts`: the prompt with ", back view" appended, ...)."""
+    return {name: clip.encode_from_tokens_scheduled(clip.tokenize(text)) for name, text in view_texts.items()}
+
+
+def encode_prompt(clip, prompt: str, view_texts: dict[str, str]) -> list:
+    """CLIPTextEncode's CONDITIONING of ``prompt``, carrying the encodings of its per-view prompts
+    for SDS, so the prompt is typed once (:func:`view_conditionings` reads them back, downstream
+    of any ControlNet applied to it)."""
+    views = encode_view_prompts(clip, view_texts)
+    return [
+        [emb, {**opts, VIEW_PROMPTS_KEY: views}]
+        for emb, opts in clip.encode_from_tokens_scheduled(clip.tokenize(prompt))
+    ]
+
+
+def view_conditionings(positive: list) -> dict[str, list] | None:
+    """The per-view CONDITIONING that :func:`encode_prompt` put in ``positive``, or None."""
+    for _, opts in positive:
+        if VIEW_PROMPTS_KEY in opts:
+            return opts[VIEW_PROMPTS_KEY]
+    return None
 
 
 class ComfyGuidance:

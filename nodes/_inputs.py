@@ -1,5 +1,5 @@
 """Refusals before a node works: numbers that are not finite or out of range, and requests that
-would not fit in memory. Messages name the node and the input; the limits are in the README."""
+would not fit in memory. Messages name the node and the input; the limits are in docs/limits.md."""
 
 from __future__ import annotations
 

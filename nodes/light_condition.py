@@ -63,6 +63,12 @@ class RenderLightCondition(io.ComfyNode):
                 io.Image.Output("condition", display_name="condition"),
                 VIEWS.Output("views_used", display_name="views_used"),
                 LIGHT.Output("light_used", display_name="light_used"),
+                io.Combo.Output(
+                    "mode_used",
+                    display_name="mode",
+                    options=list(CONDITION_MODES),
+                    tooltip="What the sheet shows: link it to LightControlNetApply's mode, so the two agree.",
+                ),
             ],
         )
 
@@ -92,4 +98,4 @@ class RenderLightCondition(io.ComfyNode):
                 supersample=supersample,
             )
             sheet = combine_grid(tiles, grid_rows, len(views) // grid_rows).to(keep_device())
-        return io.NodeOutput(sheet, views, light)
+        return io.NodeOutput(sheet, views, light, mode)

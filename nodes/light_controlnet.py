@@ -35,8 +35,9 @@ class LightControlNetApply(io.ComfyNode):
                     "mode",
                     options=list(CONDITION_MODES),
                     default="light",
-                    tooltip="What the image shows (the RenderLightCondition mode): SDSOptimize renders the "
-                    "same kind per view. light: LightControlNet (relightable); depth: depth ControlNet.",
+                    tooltip="What the image shows: link RenderLightCondition's mode output here (the "
+                    "shipped workflows do), and SDS renders the same kind per view. light: LightControlNet "
+                    "(relightable); depth: depth ControlNet.",
                 ),
                 io.Float.Input(
                     "strength",

@@ -12,10 +12,13 @@ from ..flashtex.core.paths import list_files, resolve_inside
 from ..flashtex.mesh.header import MESH_EXTENSIONS, count_faces
 from ..flashtex.mesh.load import load_mesh
 from ..flashtex.mesh.normalize import UP_AXES
+from ..flashtex.mesh.vase import vase_mesh
 from ._common import CATEGORY, MESH, input_file_digest, node_errors
 from ._inputs import check_memory, finite_numbers
 
 NAME = "FlashTex LoadMesh"
+# Meshes the pack builds itself, so a workflow opens ready to run on a fresh install.
+BUILT_IN = {"built-in: vase": vase_mesh}
 LOWER = "the mesh's triangle count (decimate it) or free memory"
 
 
@@ -29,13 +32,15 @@ class LoadMesh(io.ComfyNode):
             category=CATEGORY,
             description="Load a GLB, glTF, OBJ, PLY or STL mesh from the input folder (input/3d too), "
             "flatten its scene, triangulate it and normalise it to a unit box. The export restores "
-            "the original units and orientation.",
+            "the original units and orientation. 'built-in: vase' is a sample mesh to try a workflow on.",
             inputs=[
                 io.Combo.Input(
                     "mesh_file",
-                    options=files,
+                    options=[*BUILT_IN, *files],
+                    default="built-in: vase",
                     upload=io.UploadType.model,
-                    tooltip="A mesh in ComfyUI's input folder; upload one with the button.",
+                    tooltip="A mesh in ComfyUI's input folder (upload one with the button below, or drop "
+                    "it on the canvas), or the built-in sample vase.",
                 ),
                 io.Combo.Input(
                     "up_axis",
@@ -71,6 +76,8 @@ class LoadMesh(io.ComfyNode):
     @classmethod
     def validate_inputs(cls, mesh_file: str) -> bool | str:
         # Only mesh_file: ComfyUI marks every input this takes when it refuses.
+        if mesh_file in BUILT_IN:
+            return True
         try:
             path = resolve_inside(folder_paths.get_input_directory(), mesh_file)
         except ValueError as exc:
@@ -81,13 +88,16 @@ class LoadMesh(io.ComfyNode):
 
     @classmethod
     def fingerprint_inputs(cls, mesh_file: str, **kwargs) -> str:
-        return input_file_digest(mesh_file)
+        return mesh_file if mesh_file in BUILT_IN else input_file_digest(mesh_file)
 
     @classmethod
     @finite_numbers
     def execute(
         cls, mesh_file: str, up_axis: str, max_faces: int, crease_angle_deg: float = 30.0
     ) -> io.NodeOutput:
+        if mesh_file in BUILT_IN:
+            mesh = BUILT_IN[mesh_file]()
+            return io.NodeOutput(mesh, mesh.num_faces, mesh.v_uv is not None)
         with node_errors(NAME):
             path = resolve_inside(folder_paths.get_input_directory(), mesh_file)
             faces = count_faces(path)

@@ -1,289 +1,59 @@
-"""FlashTex SDSOptimize: stage 2, the texture field trained on the reference views and (with a
-diffusion model connected) score distillation at random views."""
+"""FlashTex SDSOptimize: stage 2, the texture field trained on the reference views and, with an
+SDSGuidance connected, score distillation at random views."""
 
 from __future__ import annotations
 
-import copy
-import logging
-
-import comfy.model_management
-import comfy.utils
-import torch
 from comfy_api.latest import io
 
-from ..flashtex.core.budget import occlusion_bytes, train_bytes
-from ..flashtex.core.preview import to_pil
 from ..flashtex.stage2.config import OptimizeConfig
-from ..flashtex.stage2.schedule import Schedule
-from ..flashtex.stage2.sds import SDSConfig, view_prompts
-from ..flashtex.stage2.train import train_texture
-from ..flashtex.texture.bake import ensure_uv
-from ._common import CATEGORY, CONTROL, LIGHT, MESH, TEXTURE, VIEWS, keep_device, node_errors, work_device
-from ._guidance import ComfyGuidance
-from ._inputs import check_memory, finite_numbers
+from ._common import CATEGORY, LIGHT, MESH, SDS_GUIDANCE, STAGE2_SETTINGS, TEXTURE, VIEWS, node_errors
+from ._inputs import finite_numbers
+from ._stage2 import run_stage2
 
 NAME = "FlashTex SDSOptimize"
 D = OptimizeConfig()
-S = SDSConfig()
-WARMUP = Schedule().warmup  # reconstruction-only steps first (official code: 50)
-
-
-def _guidance(
-    model, positive, negative, vae, sds_control, clip, prompt: str, cfg: float, **knobs
-) -> tuple[ComfyGuidance, SDSConfig]:
-    """The guidance of the connected diffusion model and its SDS settings (ValueError naming the fix)."""
-    if positive is None or negative is None or vae is None:
-        raise ValueError("with a model connected, connect positive, negative and vae too")
-    if sds_control is None and any("control" in opts for _, opts in [*positive, *negative]):
-        raise ValueError(
-            "the conditioning carries a ControlNet but sds_control is not connected, so every SDS view "
-            "would be conditioned on the stage-1 sheet; connect LightControlNetApply's sds_control"
-        )
-    positives = positive
-    if clip is not None and prompt.strip():
-        positives = {
-            name: clip.encode_from_tokens_scheduled(clip.tokenize(text))
-            for name, text in view_prompts(prompt).items()
-        }
-    guidance = ComfyGuidance(model, positives, negative, vae, cfg, sds_control)
-    mode = sds_control.mode if sds_control is not None else None
-    return guidance, SDSConfig.for_condition(mode, view_prompts=isinstance(positives, dict), **knobs)
-
-
-def _sds_inputs() -> list:
-    """The diffusion side of stage 2; all optional, so graphs without a model keep working."""
-    f = io.Float.Input
-    return [
-        io.Model.Input("model", optional=True, tooltip="SD1.5-family MODEL (any fine-tune): turns on SDS."),
-        io.Conditioning.Input(
-            "positive", optional=True, tooltip="From LightControlNetApply (or a text encode)."
-        ),
-        io.Conditioning.Input(
-            "negative", optional=True, tooltip="From LightControlNetApply (or a text encode)."
-        ),
-        io.Vae.Input(
-            "vae",
-            optional=True,
-            tooltip="SDS encoder (gradients flow through it): TAESD (vae_approx) is far cheaper than SD VAE.",
-        ),
-        CONTROL.Input(
-            "sds_control", optional=True, tooltip="From LightControlNetApply: re-renders its image per view."
-        ),
-        io.Clip.Input(
-            "clip", optional=True, tooltip="With prompt: adds 'front/side/back view' per SDS view."
-        ),
-        io.String.Input(
-            "prompt",
-            multiline=True,
-            default="",
-            optional=True,
-            tooltip="With clip: the prompt again; each SDS view gets ', front/side/back view' appended.",
-        ),
-        f(
-            "cfg",
-            default=50.0,
-            min=1.0,
-            max=200.0,
-            step=0.5,
-            optional=True,
-            tooltip="SDS guidance scale (paper: 50).",
-        ),
-        f(
-            "lambda_sds",
-            default=S.lambda_sds,
-            min=0.0,
-            max=1e4,
-            optional=True,
-            tooltip="Weight of the SDS loss.",
-        ),
-        f(
-            "t_max",
-            default=S.t_max,
-            min=0.001,
-            max=0.999,
-            step=0.001,
-            optional=True,
-            tooltip="Noise level at the first SDS step.",
-        ),
-        f(
-            "t_min",
-            default=S.t_min,
-            min=0.001,
-            max=0.999,
-            step=0.001,
-            optional=True,
-            tooltip="Noise level at the last step.",
-        ),
-        f(
-            "grad_clip",
-            default=S.grad_clip,
-            min=0.0,
-            max=10.0,
-            step=0.01,
-            optional=True,
-            tooltip="Elementwise bound of the SDS gradient on the latents (paper: 0.1); 0: no clipping.",
-        ),
-        f(
-            "control_strength_start",
-            default=S.control_strength_start,
-            min=0.0,
-            max=2.0,
-            step=0.01,
-            optional=True,
-            tooltip="ControlNet strength at the first SDS step; it falls linearly to the end value.",
-        ),
-        f(
-            "control_strength_end",
-            default=S.control_strength_end,
-            min=0.0,
-            max=2.0,
-            step=0.01,
-            optional=True,
-            tooltip="ControlNet strength at the last SDS step (paper: 0).",
-        ),
-        io.Int.Input(
-            "batch_size", default=S.batch_size, min=1, max=16, optional=True, tooltip="Views per SDS step."
-        ),
-        io.Int.Input(
-            "warmup",
-            default=WARMUP,
-            min=0,
-            max=10000,
-            optional=True,
-            tooltip="Reconstruction-only steps first.",
-        ),
-    ]
 
 
 class SDSOptimize(io.ComfyNode):
     @classmethod
     def define_schema(cls) -> io.Schema:
         return io.Schema(
-            node_id="FlashTexSDSOptimize",
+            node_id="FlashTexSDSOptimizeV2",
             display_name=NAME,
             category=CATEGORY,
-            description="Stage 2: optimise a copy of the texture so renders at the reference views match the "
-            "reference images. With a model, positive, negative and vae connected, steps after the warm-up "
-            "alternate with score distillation at random views under a randomly turned light. The mesh "
-            "output carries the UVs the bump was trained on: wire it into BakeUV.",
+            description="Stage 2: train a copy of the texture so renders at the reference views match the "
+            "reference images; with guidance connected, steps after the warm-up alternate with score "
+            "distillation. settings holds the rest (Stage2Settings). The mesh output carries the UVs the "
+            "bump was trained on: wire it into BakeUV.",
             inputs=[
                 MESH.Input("mesh", tooltip="From LoadMesh."),
                 TEXTURE.Input(
-                    "texture", tooltip="From HashGridTexture (a copy is trained; the input is unchanged)."
+                    "texture", tooltip="From HashGridTexture (a copy is trained; it is unchanged)."
                 ),
                 io.Image.Input("reference_views", tooltip="One image per view (GridSplit a 2x2 sheet)."),
+                VIEWS.Input("views", optional=True, tooltip="The views' cameras (default: FlashTex's 4)."),
+                LIGHT.Input("light", optional=True, tooltip="The views' light (default: built-in studio)."),
+                SDS_GUIDANCE.Input("guidance", optional=True, tooltip="From SDSGuidance; none: views only."),
+                STAGE2_SETTINGS.Input(
+                    "settings", optional=True, tooltip="From Stage2Settings; none: defaults."
+                ),
                 io.Int.Input(
-                    "iterations",
-                    tooltip="Optimisation steps (paper: 400).",
-                    default=D.iterations,
-                    min=1,
-                    max=10000,
+                    "iterations", default=D.iterations, min=1, max=10000, tooltip="Steps (paper: 400)."
                 ),
                 io.Int.Input(
                     "resolution",
-                    tooltip="Render size per view during optimisation (paper: 512).",
                     default=D.resolution,
                     min=64,
                     max=2048,
                     step=64,
-                ),
-                io.Float.Input(
-                    "lr",
-                    tooltip="Adam learning rate (paper: 0.01).",
-                    default=D.lr,
-                    min=1e-5,
-                    max=1.0,
-                    step=0.001,
-                ),
-                io.Float.Input(
-                    "lambda_recon",
-                    tooltip="Weight of the reference-view loss (paper: 1000).",
-                    default=D.lambda_recon,
-                    min=0.0,
-                    max=1e5,
-                ),
-                io.Float.Input(
-                    "lambda_reg",
-                    tooltip="Weight of the albedo smoothness regulariser (paper: 10).",
-                    default=D.lambda_reg,
-                    min=0.0,
-                    max=1e5,
-                ),
-                io.Float.Input(
-                    "lambda_metallic_binary",
-                    tooltip="Pulls metallic to 0 or 1 (one light cannot tell dark paint from dull metal).",
-                    default=D.lambda_metallic_binary,
-                    min=0.0,
-                    max=1e4,
-                    optional=True,
-                ),
-                io.Float.Input(
-                    "lambda_roughness_smooth",
-                    tooltip="Keeps roughness smooth over the surface.",
-                    default=D.lambda_roughness_smooth,
-                    min=0.0,
-                    max=1e4,
-                    optional=True,
-                ),
-                io.Float.Input(
-                    "lambda_bump",
-                    tooltip="Keeps the bump (normal map) flat where the references do not ask for relief.",
-                    default=D.lambda_bump,
-                    min=0.0,
-                    max=1e4,
-                    optional=True,
-                ),
-                io.Boolean.Input(
-                    "occlusion",
-                    tooltip="Shadows in the reconstruction: on for references rendered by a path tracer "
-                    "(Blender Cycles) or photographed, so their contact shadows stay out of the albedo; "
-                    "off for LightControlNet's sheets (their conditioning has no shadows).",
-                    default=D.occlusion,
-                    optional=True,
-                ),
-                io.Float.Input(
-                    "jitter_deg",
-                    tooltip="Random camera jitter at the reference views, degrees: absorbs generated views' "
-                    "misalignment, blurs exact ones (use 0 for renders made at the views).",
-                    default=D.jitter_deg,
-                    min=0.0,
-                    max=10.0,
-                    step=0.1,
+                    tooltip="Render size per view while training (paper: 512).",
                 ),
                 io.Int.Input(
                     "seed",
-                    tooltip="Seeds views, light turns and noise: the same seed gives the same result on CPU.",
                     default=0,
                     min=0,
                     max=2**31 - 1,
-                ),
-                VIEWS.Input(
-                    "views", optional=True, tooltip="The reference views' cameras (default: FlashTex's 4)."
-                ),
-                LIGHT.Input(
-                    "light", optional=True, tooltip="The reference light (default: built-in studio)."
-                ),
-                *_sds_inputs(),
-                io.Float.Input(
-                    "pixel_jitter",
-                    tooltip="Random shift of the render within each pixel, pixels: fits the whole pixel as "
-                    "a camera or renderer records it, not only its centre. With exact references (renders "
-                    "at the views) use 1 with jitter_deg 0.",
-                    default=D.pixel_jitter,
-                    min=0.0,
-                    max=4.0,
-                    step=0.1,
-                    optional=True,
-                ),
-                io.Float.Input(
-                    "lambda_fill",
-                    tooltip="Paints what no reference view sees (the underside, the insides of rings) like "
-                    "the nearest surface a view sees. With a diffusion model connected it runs in the "
-                    "warm-up only; then SDS paints those parts. 0: leave them as the field starts.",
-                    default=D.lambda_fill,
-                    min=0.0,
-                    max=1e4,
-                    optional=True,
+                    tooltip="Seeds views, light turns and noise: the same seed gives the same result on CPU.",
                 ),
             ],
             outputs=[
@@ -294,91 +64,8 @@ class SDSOptimize(io.ComfyNode):
 
     @classmethod
     @finite_numbers
-    def execute(
-        cls,
-        mesh,
-        texture,
-        reference_views,
-        iterations,
-        resolution,
-        lr,
-        lambda_recon,
-        lambda_reg,
-        jitter_deg,
-        seed,
-        views=None,
-        light=None,
-        model=None,
-        positive=None,
-        negative=None,
-        vae=None,
-        sds_control=None,
-        clip=None,
-        prompt="",
-        cfg=50.0,
-        warmup=WARMUP,
-        lambda_metallic_binary=D.lambda_metallic_binary,
-        lambda_roughness_smooth=D.lambda_roughness_smooth,
-        lambda_bump=D.lambda_bump,
-        occlusion=D.occlusion,
-        pixel_jitter=D.pixel_jitter,
-        lambda_fill=D.lambda_fill,
-        **sds_knobs,
-    ) -> io.NodeOutput:
-        if not isinstance(texture, torch.nn.Module):
-            raise ValueError(
-                f"{NAME}: texture must be a trainable field (HashGridTexture), not a fixed pattern"
-            )
-        # ComfyUI runs nodes in inference mode; the inputs' tensors are inference tensors, which
-        # autograd refuses. Copies made with inference mode off are ordinary tensors.
-        with node_errors(NAME), torch.inference_mode(False), torch.enable_grad(), work_device() as device:
-            rendered = len(reference_views) + (sds_knobs.get("batch_size", S.batch_size) if model else 0)
-            task = f"training on {rendered} views at {resolution}x{resolution}"
-            need = train_bytes(rendered, resolution)
-            if occlusion:
-                need += occlusion_bytes(len(reference_views), resolution)
-            check_memory(device, task, need, 0, "resolution or batch_size")
-            uv_mesh = ensure_uv(mesh, "auto", 2048)
-            guidance = sds = None
-            if model is not None:
-                guidance, sds = _guidance(
-                    model, positive, negative, vae, sds_control, clip, prompt, cfg, **sds_knobs
-                )
-            config = OptimizeConfig(
-                iterations=iterations,
-                resolution=resolution,
-                lr=lr,
-                lambda_recon=lambda_recon,
-                lambda_reg=lambda_reg,
-                jitter_deg=jitter_deg,
-                pixel_jitter=pixel_jitter,
-                seed=seed,
-                lambda_metallic_binary=lambda_metallic_binary,
-                lambda_roughness_smooth=lambda_roughness_smooth,
-                lambda_bump=lambda_bump,
-                lambda_fill=lambda_fill,
-                occlusion=occlusion,
-            )
-            plan = f"SDS after {warmup} warm-up steps" if model is not None else "reference views only"
-            logging.info(f"{NAME}: {iterations} iterations at {resolution}^2 on {device}, {plan}")
-            bar = comfy.utils.ProgressBar(iterations)
-
-            def on_step(step: int, total: int, preview) -> None:
-                comfy.model_management.throw_exception_if_processing_interrupted()
-                bar.update_absolute(step, total, None if preview is None else ("JPEG", to_pil(preview), 512))
-
-            result = train_texture(
-                uv_mesh,
-                texture,
-                reference_views.clone(),
-                cameras=copy.deepcopy(views),
-                light=copy.deepcopy(light),
-                config=config,
-                warmup=warmup,
-                guidance=guidance,
-                sds=sds,
-                device=device,
-                on_step=on_step,
-            )
-            trained = result.field.to(keep_device())
+    def execute(cls, mesh, texture, reference_views, iterations, resolution, seed, **parts) -> io.NodeOutput:
+        with node_errors(NAME):
+            run = (mesh, texture, reference_views, iterations, resolution, seed)
+            trained, uv_mesh = run_stage2(*run, **parts, node=NAME)
         return io.NodeOutput(trained, uv_mesh)

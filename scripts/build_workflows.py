@@ -22,7 +22,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from flashtex.client.model_files import MODEL_FILES  # noqa: E402
+from flashtex.client.model_files import LOADER_FOLDERS, MODEL_FILES  # noqa: E402
 from flashtex.client.node_defs import extra_sockets, node_inputs, output_types, widget_slots  # noqa: E402
 from flashtex.client.server import object_info_of  # noqa: E402
 
@@ -63,42 +63,69 @@ def models_note(*keys: str) -> str:
 
 
 MESH_NOTE = (
-    "**Mesh:** in **FlashTex LoadMesh** click *upload* (it goes to `input/3d/`) or pick a GLB / glTF / OBJ / "
-    "PLY / STL there. UVs are made if the mesh has none."
+    "**Mesh:** **FlashTex LoadMesh** opens on `built-in: vase`, a sample to try the graph on. For your own, "
+    "click *upload mesh* on that node (or drop a GLB / glTF / OBJ / PLY / STL on the canvas): it goes to "
+    "`input/3d/` and is selected. UVs are made if the mesh has none."
 )
+RESULT_NOTE = (
+    "**Result:** the GLB is written to `output/{prefix}_*.glb` and shown in **Preview3D**; open it in Blender "
+    "or any glTF viewer."
+)
+MISSING_NOTE = (
+    "**A model file missing?** Queueing stops at its loader with *Value not in list*. Put the file in the "
+    "folder the table gives and press *r* (refresh) or restart ComfyUI; `python -m flashtex texture MESH "
+    '"PROMPT"` lists every missing file on a server at once.'
+)
+SDS_TIMES = (
+    "**Time:** GPU times are not measured yet (no GPU with the real weights has run this graph). On a CPU the "
+    "diffusion model makes stage 1 and SDS impractically slow: use a GPU."
+)
+SETTINGS_NOTE = (
+    "SDSOptimize shows only iterations, resolution and seed: the SDS knobs are on **SDSGuidance**, the loss "
+    "weights, jitters, fill, occlusion and warm-up on **Stage2Settings**."
+)
+
+# Parts of the text-to-texture graphs, by node id.
+MESH, LIGHT, CONDITION, CKPT, POS, NEG, CN, APPLY, LATENT, SAMPLER, DECODE, SHEET, SPLIT = (
+    "1", "2", "3", "4", "5", "6", "7", "8", "9", "10", "11", "12", "13",
+)  # fmt: skip
 
 
 def text_to_texture(checkpoint: str, control: str, depth: bool) -> dict:
     """Stage 1 (reference sheet from the ControlNet) and stage 2 (SDS) on a checkpoint."""
     mode = "depth" if depth else "light"
-    return {
-        "1": ("FlashTexLoadMesh", {"mesh_file": "3d/mesh.glb"}, None),
-        "2": ("FlashTexEnvironmentLight", {}, None),
-        "3": ("FlashTexRenderLightCondition", {"mesh": ["1", 0], "light": ["2", 0], "mode": mode}, None),
-        "4": ("CheckpointLoaderSimple", {"ckpt_name": checkpoint}, None),
-        "5": ("CLIPTextEncode", {"clip": ["4", 1], "text": POSITIVE}, "Positive prompt"),
-        "6": ("CLIPTextEncode", {"clip": ["4", 1], "text": NEGATIVE}, "Negative prompt"),
-        "7": ("ControlNetLoader", {"control_net_name": control}, None),
-        "8": (
+    graph = {
+        MESH: ("FlashTexLoadMesh", {"mesh_file": "built-in: vase"}, None),
+        LIGHT: ("FlashTexEnvironmentLight", {}, None),
+        CONDITION: (
+            "FlashTexRenderLightCondition",
+            {"mesh": [MESH, 0], "light": [LIGHT, 0], "mode": mode},
+            None,
+        ),
+        CKPT: ("CheckpointLoaderSimple", {"ckpt_name": checkpoint}, None),
+        POS: ("FlashTexTextEncode", {"clip": [CKPT, 1], "text": POSITIVE}, "Positive prompt"),
+        NEG: ("CLIPTextEncode", {"clip": [CKPT, 1], "text": NEGATIVE}, "Negative prompt"),
+        CN: ("ControlNetLoader", {"control_net_name": control}, None),
+        APPLY: (
             "FlashTexLightControlNetApply",
             {
-                "positive": ["5", 0],
-                "negative": ["6", 0],
-                "control_net": ["7", 0],
-                "image": ["3", 0],
-                "mode": mode,
+                "positive": [POS, 0],
+                "negative": [NEG, 0],
+                "control_net": [CN, 0],
+                "image": [CONDITION, 0],
+                "mode": [CONDITION, 3],  # what the sheet shows, set once in RenderLightCondition
                 "strength": 0.8 if depth else 1.0,
             },
             None,
         ),
-        "9": ("EmptyLatentImage", {"width": 1024, "height": 1024, "batch_size": 1}, None),
-        "10": (
+        LATENT: ("EmptyLatentImage", {"width": 1024, "height": 1024, "batch_size": 1}, None),
+        SAMPLER: (
             "KSampler",
             {
-                "model": ["4", 0],
-                "positive": ["8", 0],
-                "negative": ["8", 1],
-                "latent_image": ["9", 0],
+                "model": [CKPT, 0],
+                "positive": [APPLY, 0],
+                "negative": [APPLY, 1],
+                "latent_image": [LATENT, 0],
                 "seed": 0,
                 "steps": 20,
                 "cfg": 9.0 if depth else 7.5,
@@ -107,51 +134,94 @@ def text_to_texture(checkpoint: str, control: str, depth: bool) -> dict:
             },
             None,
         ),
-        "11": ("VAEDecode", {"samples": ["10", 0], "vae": ["4", 2]}, None),
-        "12": ("PreviewImage", {"images": ["11", 0]}, "Reference sheet"),
-        "13": ("FlashTexGridSplit", {"image": ["11", 0]}, None),
+        DECODE: ("VAEDecode", {"samples": [SAMPLER, 0], "vae": [CKPT, 2]}, None),
+        SHEET: ("PreviewImage", {"images": [DECODE, 0]}, "Reference sheet"),
+        SPLIT: ("FlashTexGridSplit", {"image": [DECODE, 0]}, None),
         "14": ("FlashTexHashGridTexture", {}, None),
         "15": ("VAELoader", {"vae_name": "taesd"}, "TAESD (SDS encoder)"),
         "16": (
-            "FlashTexSDSOptimize",
+            "FlashTexSDSGuidance",
             {
-                "mesh": ["1", 0],
-                "texture": ["14", 0],
-                "reference_views": ["13", 0],
-                "views": ["3", 1],
-                "light": ["3", 2],
-                "model": ["4", 0],
-                "positive": ["8", 0],
-                "negative": ["8", 1],
+                "model": [CKPT, 0],
+                "positive": [APPLY, 0],
+                "negative": [APPLY, 1],
                 "vae": ["15", 0],
-                "sds_control": ["8", 2],
-                "clip": ["4", 1],
-                "prompt": POSITIVE,
-                **SDS_DEFAULTS,
+                "sds_control": [APPLY, 2],
             },
             None,
         ),
-        "17": ("FlashTexBakeUV", {"mesh": ["16", 1], "texture": ["16", 0], "resolution": 2048}, None),
-        "18": ("FlashTexExportGLB", {"baked": ["17", 0], "filename_prefix": "flashtex/texture"}, None),
+        "17": ("FlashTexStage2Settings", {}, None),
+        "18": (
+            "FlashTexSDSOptimizeV2",
+            {
+                "mesh": [MESH, 0],
+                "texture": ["14", 0],
+                "reference_views": [SPLIT, 0],
+                "views": [CONDITION, 1],
+                "light": [CONDITION, 2],
+                "guidance": ["16", 0],
+                "settings": ["17", 0],
+            },
+            None,
+        ),
+        **result_nodes("19", ["18", 1], ["18", 0], "flashtex/texture", None if depth else [LIGHT, 0]),
     }
+    return graph
+
+
+def result_nodes(first: str, mesh: list, texture: list, prefix: str, turntable_light: list | None) -> dict:
+    """BakeUV, ExportGLB and Preview3D of the GLB; with a light, a relight turntable of the bake."""
+    bake, export, preview, turn, save = (str(int(first) + k) for k in range(5))
+    nodes = {
+        bake: ("FlashTexBakeUV", {"mesh": mesh, "texture": texture, "resolution": 2048}, None),
+        export: ("FlashTexExportGLB", {"baked": [bake, 0], "filename_prefix": prefix}, None),
+        preview: ("Preview3D", {"model_file": [export, 0]}, "The GLB"),
+    }
+    if turntable_light is not None:
+        nodes[turn] = (
+            "FlashTexRenderTurntable",
+            {"baked": [bake, 0], "light": turntable_light, "orbit": "light"},
+            "Relight turntable",
+        )
+        nodes[save] = (
+            "SaveAnimatedWEBP",
+            {"images": [turn, 0], "filename_prefix": f"{prefix}_turntable", "fps": 12.0, "quality": 90},
+            None,
+        )
+    return nodes
 
 
 RELIGHTABLE_NOTE = """## FlashTex: relightable texture from a prompt
 
 1. {mesh}
-2. Write the prompt in **Positive prompt** (SDSOptimize's `prompt` adds *front / side / back view* per view: keep it the same text).
-3. Queue. Stage 1 renders the mesh under three materials (RenderLightCondition), LightControlNet turns that into four reference views (KSampler, see *Reference sheet*); stage 2 (SDSOptimize, 400 steps) fits a PBR texture to them and distils the model at random views under random light; BakeUV + ExportGLB write `output/flashtex/texture_*.glb` with albedo, roughness, metallic and normal maps.
+2. Write the prompt in **Positive prompt** (FlashTex TextEncode: SDS also gets it with *front / side / back view* appended).
+3. Queue. Stage 1 renders the mesh under three materials (RenderLightCondition), LightControlNet turns that into four reference views (KSampler, see *Reference sheet*); stage 2 (SDSOptimize, 400 steps) fits a PBR texture to them and distils the model at random views under random light; BakeUV + ExportGLB write the GLB with albedo, roughness, metallic and normal maps, and *Relight turntable* turns the light around it.
+
+{result}
+
+{settings}
 {models}
+{missing}
+
+{times}
+
 Defaults are the paper's (CFG 50, t 0.1 -> 0.02, ControlNet strength 1 -> 0, batch 4 at 512^2).
 """
 
 DEPTH_NOTE = """## FlashTex: fast depth-ControlNet variant
 
-The paper's faster, non-relightable variant: the stock SD1.5 depth ControlNet conditions on depth renders and SDS shades plain albedo (RenderLightCondition and LightControlNetApply in `depth` mode). Lighting may end up baked into the albedo.
+The paper's faster, non-relightable variant: the stock SD1.5 depth ControlNet conditions on depth renders and SDS shades plain albedo (RenderLightCondition in `depth` mode; its *mode* output sets LightControlNetApply's). Lighting may end up baked into the albedo.
 
 1. {mesh}
-2. Prompt in **Positive prompt** and SDSOptimize's `prompt`; queue.
+2. Prompt in **Positive prompt**; queue.
+
+{result}
+
+{settings}
 {models}
+{missing}
+
+{times}
 """
 
 DREAMSHAPER_NOTE = """## FlashTex on DreamShaper 8
@@ -159,19 +229,30 @@ DREAMSHAPER_NOTE = """## FlashTex on DreamShaper 8
 The relightable graph on another SD1.5 fine-tune: any SD1.5 checkpoint works in **Load Checkpoint**; LightControlNet stays the same.
 
 1. {mesh}
-2. Prompt in **Positive prompt** and SDSOptimize's `prompt`; queue.
+2. Prompt in **Positive prompt**; queue.
+
+{result}
+
+{settings}
 {models}
+{missing}
+
+{times}
 """
 
 REFERENCE_NOTE = """## FlashTex: texture from your own reference images
 
-No diffusion model: stage 2 fits the texture to four views you bring (renders or photos at the cameras below; generated or painted views work too, with `jitter_deg` at 1).
+No diffusion model: stage 2 fits the texture to four views you bring (renders or photos at the cameras below; generated or painted views work too, with Stage2Settings' `jitter_deg` at 1). It opens on a sample: *Sample reference views* renders a striped material on the built-in vase, and the graph recovers it.
 
 1. {mesh}
-2. **Load Image**: one 2x2 sheet, tiles in the order front (azimuth 0), back (180), left raised (-75, elevation 15), right raised (75, elevation 15), camera distance 5, fov 30 deg, the object centred as FlashTex normalises it (RenderLightCondition shows the framing). Other cameras: set them in **FlashTex Views**.
-3. Queue: SDSOptimize (reconstruction + smoothness), BakeUV and ExportGLB write `output/flashtex/reference_*.glb`.
+2. **Your views:** load one 2x2 sheet in *Your reference sheet (2x2)* and connect its GridSplit's `views` to SDSOptimize's `reference_views` (in place of the sample). Tiles in the order front (azimuth 0), back (180), left raised (-75, elevation 15), right raised (75, elevation 15), camera distance 5, fov 30 deg, the object centred as FlashTex normalises it (RenderLightCondition shows the framing). Other cameras: set them in **FlashTex Views**.
+3. Queue: SDSOptimize (reconstruction + smoothness), BakeUV and ExportGLB.
 
-SDSOptimize's `occlusion` is on here: the mesh's own shadows (contact shadows, the light a part hides from its neighbour) are modelled, so a path tracer's or a camera's shadows stay out of the albedo. Set **FlashTex EnvironmentLight** to the light the views were made under; any other lighting in them ends up in the albedo, so flat, even light works best.
+{result}
+
+**Time on a CPU** (this graph as shipped, 2 cores): {ref_cpu}. GPU times are not measured yet.
+
+Stage2Settings turns `occlusion` on here: the mesh's own shadows (contact shadows, the light a part hides from its neighbour) are modelled, so a path tracer's or a camera's shadows stay out of the albedo. Set **FlashTex EnvironmentLight** to the light the views were made under; any other lighting in them ends up in the albedo, so flat, even light works best.
 
 `jitter_deg` is 0 here (the views are taken to be exact: renders or photos at these cameras) and `pixel_jitter` 1 fits each whole pixel. For views that do not line up exactly with the mesh (generated, painted over), set `jitter_deg` to 1.
 
@@ -182,55 +263,83 @@ RELIGHT_NOTE = """## FlashTex relight preview
 
 Turn the light around a mesh you **already textured** and save the frames as an animated WebP. No model files are needed.
 
-1. **FlashTex LoadMesh**: click *upload* (the file goes to `input/3d/`) or pick a textured GLB / glTF from the list, e.g. a GLB that **FlashTex ExportGLB** wrote to `output/flashtex/` (copy it into `input/3d/`).
-2. Optional: an `.hdr` / `.exr` lat-long environment in `input/` for **FlashTex EnvironmentLight** (or keep the built-in studio).
+1. **FlashTex LoadMesh**: click *upload mesh* and pick a textured GLB / glTF (for example one FlashTex ExportGLB wrote: download it from Preview3D or `output/flashtex/`). It opens on the untextured `built-in: vase`.
+2. Optional: an `.hdr` / `.exr` lat-long environment: click *upload environment* on **FlashTex EnvironmentLight** (or keep the built-in studio).
 
 **What happens:** **FlashTex MeshMaterial** takes the file's own base-colour, metallic-roughness and normal textures (missing ones: roughness 0.5, metallic 0, flat), RenderTurntable renders `frames` images with the light turning (`orbit = light`), SaveAnimatedWEBP writes `output/flashtex/relight_preview_*.webp`.
 
-Highlights should move over a still texture: if shading stays put, light is baked into the albedo."""
+Highlights should move over a still texture: if shading stays put, light is baked into the albedo.
+
+**Time on a CPU:** {relight_cpu}."""
+
+# Measured with scripts/time_workflows.py on this project's 2-core CPU machine (see docs/benchmarks.md).
+CPU_TIMES = {"ref_cpu": "MEASURE", "relight_cpu": "MEASURE"}
+
+
+def text_note(template: str, *models: str) -> str:
+    return template.format(
+        mesh=MESH_NOTE,
+        result=RESULT_NOTE.format(prefix="flashtex/texture"),
+        settings=SETTINGS_NOTE,
+        models=models_note(*models),
+        missing=MISSING_NOTE,
+        times=SDS_TIMES,
+    )
+
 
 WORKFLOWS = {
     "flashtex_relightable": (
         text_to_texture("v1-5-pruned-emaonly.safetensors", "lightcontrolnet.safetensors", depth=False),
-        RELIGHTABLE_NOTE.format(mesh=MESH_NOTE, models=models_note("sd15", "light", "taesd")),
+        text_note(RELIGHTABLE_NOTE, "sd15", "light", "taesd"),
     ),
     "flashtex_depth": (
         text_to_texture("v1-5-pruned-emaonly.safetensors", "control_v11f1p_sd15_depth.pth", depth=True),
-        DEPTH_NOTE.format(mesh=MESH_NOTE, models=models_note("sd15", "depth", "taesd")),
+        text_note(DEPTH_NOTE, "sd15", "depth", "taesd"),
     ),
     "flashtex_dreamshaper": (
         text_to_texture("DreamShaper_8_pruned.safetensors", "lightcontrolnet.safetensors", depth=False),
-        DREAMSHAPER_NOTE.format(mesh=MESH_NOTE, models=models_note("dreamshaper", "light", "taesd")),
+        text_note(DREAMSHAPER_NOTE, "dreamshaper", "light", "taesd"),
     ),
     "flashtex_reference_images": (
         {
-            "1": ("FlashTexLoadMesh", {"mesh_file": "3d/mesh.glb"}, None),
-            "2": ("LoadImage", {"image": "reference_sheet.png"}, "Reference sheet (2x2)"),
-            "3": ("FlashTexGridSplit", {"image": ["2", 0]}, None),
-            "4": ("FlashTexViews", {}, None),
-            "5": ("FlashTexEnvironmentLight", {}, None),
-            "6": ("FlashTexHashGridTexture", {}, None),
-            "7": (
-                "FlashTexSDSOptimize",
+            "1": ("FlashTexLoadMesh", {"mesh_file": "built-in: vase"}, None),
+            "2": (
+                "FlashTexProceduralTexture",
+                {"pattern": "stripes", "frequency": 5.0, "roughness": 0.35, "metallic": 0.0},
+                "Sample material",
+            ),
+            "3": ("FlashTexViews", {}, None),
+            "4": ("FlashTexEnvironmentLight", {}, None),
+            "5": (
+                "FlashTexRenderViews",
+                {"mesh": ["1", 0], "texture": ["2", 0], "views": ["3", 0], "light": ["4", 0]},
+                "Sample reference views",
+            ),
+            "6": ("LoadImage", {"image": "reference_sheet.png"}, "Your reference sheet (2x2)"),
+            "7": ("FlashTexGridSplit", {"image": ["6", 0]}, "Your views (connect to reference_views)"),
+            "8": ("FlashTexHashGridTexture", {}, None),
+            "9": ("FlashTexStage2Settings", {"occlusion": True, "jitter_deg": 0.0}, None),
+            "10": (
+                "FlashTexSDSOptimizeV2",
                 {
                     "mesh": ["1", 0],
-                    "texture": ["6", 0],
-                    "reference_views": ["3", 0],
-                    "views": ["4", 0],
-                    "light": ["5", 0],
-                    "occlusion": True,
-                    "jitter_deg": 0.0,
+                    "texture": ["8", 0],
+                    "reference_views": ["5", 0],
+                    "views": ["3", 0],
+                    "light": ["4", 0],
+                    "settings": ["9", 0],
                 },
                 None,
             ),
-            "8": ("FlashTexBakeUV", {"mesh": ["7", 1], "texture": ["7", 0], "resolution": 2048}, None),
-            "9": ("FlashTexExportGLB", {"baked": ["8", 0], "filename_prefix": "flashtex/reference"}, None),
+            **result_nodes("11", ["10", 1], ["10", 0], "flashtex/reference", ["4", 0]),
         },
-        REFERENCE_NOTE.format(mesh=MESH_NOTE),
+        REFERENCE_NOTE.format(
+            mesh=MESH_NOTE, result=RESULT_NOTE.format(prefix="flashtex/reference"), **CPU_TIMES
+        ),
     ),
     "flashtex_relight_preview": (
         {
-            "1": ("FlashTexLoadMesh", {"mesh_file": "3d/textured_mesh.glb"}, None),
+            "1": ("FlashTexLoadMesh", {"mesh_file": "built-in: vase"}, None),
             "2": ("FlashTexMeshMaterial", {"mesh": ["1", 0]}, None),
             "3": ("FlashTexEnvironmentLight", {}, None),
             "4": (
@@ -250,9 +359,24 @@ WORKFLOWS = {
                 None,
             ),
         },
-        RELIGHT_NOTE,
+        RELIGHT_NOTE.format(**CPU_TIMES),
     ),
 }
+
+
+def model_properties(cls: str, given: dict) -> list[dict]:
+    """ComfyUI's ``properties.models`` of a loader node: what the frontend's missing-models dialog
+    offers to download (name as the widget holds it, URL, models/ folder)."""
+    out = []
+    for (loader, name), _folder in LOADER_FOLDERS.items():
+        if loader != cls or not isinstance(given.get(name), str):
+            continue
+        m = MODEL_FILES.get(given[name].lower())
+        if m is None:
+            continue
+        names = m.save_as or m.files
+        out += [{"name": n, "url": u, "directory": m.folder} for n, u in zip(names, m.urls(), strict=True)]
+    return out
 
 
 def default_value(inp) -> object:
@@ -330,7 +454,8 @@ def build(graph: dict, note: str, object_info: dict) -> tuple[dict, dict]:
         values = []
         for ws in widget_slots(info):
             if ws.kind == "value":
-                values.append(api[nid]["inputs"][ws.input.name])
+                value = api[nid]["inputs"][ws.input.name]
+                values.append(default_value(ws.input) if isinstance(value, list) else value)  # linked
             elif ws.kind == "control":
                 values.append("fixed")
             elif ws.kind == "filter":
@@ -338,6 +463,8 @@ def build(graph: dict, note: str, object_info: dict) -> tuple[dict, dict]:
             elif ws.kind == "upload":
                 values.append("image")
         height = 46 + 24 * (len(values) + sum(1 for s in ui_inputs if "widget" not in s))
+        found = model_properties(cls, graph[nid][1])
+        models = {"models": found} if found else {}
         node = {
             "id": int(nid),
             "type": cls,
@@ -348,7 +475,7 @@ def build(graph: dict, note: str, object_info: dict) -> tuple[dict, dict]:
             "mode": 0,
             "inputs": ui_inputs,
             "outputs": [],
-            "properties": {"Node name for S&R": cls},
+            "properties": {"Node name for S&R": cls, **models},
             "widgets_values": values,
         }
         if title:

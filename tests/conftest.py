@@ -29,6 +29,11 @@ PACK_NODES = (
     "FlashTexRenderTurntable",
     "FlashTexHashGridTexture",
     "FlashTexSDSOptimize",
+    "FlashTexSDSOptimizeV2",
+    "FlashTexSDSGuidance",
+    "FlashTexStage2Settings",
+    "FlashTexTextEncode",
+    "FlashTexRenderViews",
     "FlashTexLightControlNetApply",
     "FlashTexMeshMaterial",
 )

@@ -1,6 +1,6 @@
 """bench/gpu_check.py, the one-command GPU check, run here at toy sizes on the CPU.
 
-The GPU figures themselves need a GPU machine (README, "GPU check"); this keeps the command
+The GPU figures themselves need a GPU machine (docs/benchmarks.md, "GPU check"); this keeps the command
 working between the times one is lent: every part runs, the table and the JSON have every
 figure, and a missing figure makes the command fail.
 """

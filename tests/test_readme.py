@@ -1,5 +1,5 @@
-"""The README matches the code: the node reference is what the server reports, and everything it
-points at (workflows, pictures, commands) exists."""
+"""The README and docs/*.md match the code: the node reference in docs/nodes.md is what the server
+reports, and everything they point at (workflows, pictures, files, headings, commands) exists."""
 
 from __future__ import annotations
 
@@ -9,6 +9,14 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 README = (REPO / "README.md").read_text()
+DOCS = sorted((REPO / "docs").glob("*.md"))
+PAGES = {REPO / "README.md": README, **{path: path.read_text() for path in DOCS}}
+README_MAX_LINES = 250
+
+# [text](target) and ![alt](target), with an optional "title" after the target.
+LINK = re.compile(r"!?\[[^\]]*\]\(\s*<?([^)\s>]+)>?(?:\s+\"[^\"]*\")?\s*\)")
+PICTURE = re.compile(r"!\[[^\]]*\]\(\s*<?([^)\s>]+)")
+FENCE = re.compile(r"^(```|~~~)")
 
 
 def _node_reference():
@@ -18,11 +26,42 @@ def _node_reference():
     return module
 
 
+def _prose(text: str) -> str:
+    """``text`` without its fenced code blocks (a link in a code block is not a link)."""
+    kept, fenced = [], False
+    for line in text.splitlines():
+        if FENCE.match(line.strip()):
+            fenced = not fenced
+        elif not fenced:
+            kept.append(line)
+    return "\n".join(kept)
+
+
+def _anchors(text: str) -> set[str]:
+    """The anchors GitHub gives the Markdown headings of ``text`` (lower case, punctuation
+    dropped, spaces to hyphens, repeats numbered)."""
+    seen: dict[str, int] = {}
+    out = set()
+    for line in _prose(text).splitlines():
+        m = re.match(r"#{1,6}\s+(.*?)\s*#*\s*$", line)
+        if not m:
+            continue
+        slug = re.sub(r"[^\w\- ]", "", m.group(1).lower()).replace(" ", "-")
+        n = seen.get(slug, 0)
+        seen[slug] = n + 1
+        out.add(slug if n == 0 else f"{slug}-{n}")
+    return out
+
+
+def _local_links(text: str) -> list[str]:
+    return [t for t in LINK.findall(_prose(text)) if not re.match(r"[a-z][a-z0-9+.-]*:", t, re.I)]
+
+
 def test_node_reference_matches_the_servers_node_definitions(comfy):
     ref = _node_reference()
-    expected = ref.render(comfy.object_info())
-    assert ref.section(README) == expected, (
-        "README.md's node reference is out of date: run .venv/bin/python scripts/node_reference.py"
+    expected = ref.section((REPO / "docs" / "nodes.md").read_text())
+    assert ref.render(comfy.object_info()) == expected, (
+        "docs/nodes.md's node reference is out of date: run .venv/bin/python scripts/node_reference.py"
     )
 
 
@@ -34,14 +73,59 @@ def test_node_reference_lists_every_pack_node(comfy):
 def test_every_workflow_is_described_and_every_picture_exists():
     for path in sorted((REPO / "workflows").glob("*.json")):
         assert f"`{path.stem}`" in README, f"README.md does not describe workflows/{path.name}"
-    for target in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", README):
-        assert (REPO / target).is_file(), f"README.md shows {target}, which does not exist"
+    for page, text in PAGES.items():
+        for target in PICTURE.findall(_prose(text)):
+            shown = (page.parent / target).resolve()
+            assert shown.is_file(), f"{page.relative_to(REPO)} shows {target}, which does not exist"
 
 
-def test_cli_commands_in_the_readme_exist():
+def test_every_relative_link_points_at_a_file_and_heading_that_exist():
+    assert DOCS, "docs/ has no Markdown files"
+    broken = []
+    for page, text in PAGES.items():
+        for target in _local_links(text):
+            path, _, anchor = target.partition("#")
+            dest = (page.parent / path).resolve() if path else page
+            if not dest.exists() or REPO not in (dest, *dest.parents):
+                broken.append(f"{page.relative_to(REPO)}: {target} (no such file in the repository)")
+            elif anchor and dest.suffix == ".md" and anchor not in _anchors(dest.read_text()):
+                broken.append(f"{page.relative_to(REPO)}: {target} (no such heading)")
+    assert not broken, "broken links:\n" + "\n".join(broken)
+
+
+def test_the_readme_links_every_page_of_docs():
+    linked = {(REPO / t.partition("#")[0]).resolve() for t in _local_links(README)}
+    missing = [p.name for p in DOCS if p.resolve() not in linked]
+    assert not missing, f"README.md does not link docs/{', docs/'.join(missing)}"
+
+
+def test_readme_is_short_and_begins_with_the_two_commands():
+    lines = README.splitlines()
+    assert len(lines) <= README_MAX_LINES, (
+        f"README.md has {len(lines)} lines (at most {README_MAX_LINES}): move reference to docs/"
+    )
+    first_fence = next(i for i, line in enumerate(lines) if FENCE.match(line.strip()))
+    first_heading = next((i for i, line in enumerate(lines) if line.startswith("## ")), len(lines))
+    assert first_fence < first_heading, "README.md must show the two commands before its first section"
+    assert lines[first_fence].strip() == "```bash", "README.md's first code block must be a bash block"
+    block = []
+    for line in lines[first_fence + 1 :]:
+        if FENCE.match(line.strip()):
+            break
+        command = line.split("#", 1)[0].strip()
+        if command:
+            block.append(command)
+    assert len(block) >= 2, f"README.md's first block has {len(block)} command(s), not the two"
+    assert block[0].startswith("bash scripts/setup.sh"), f"first command is {block[0]!r}"
+    assert block[1].startswith(".venv/bin/python -m pytest"), f"second command is {block[1]!r}"
+
+
+def test_cli_commands_in_the_docs_exist():
     from flashtex.cli import main
 
-    for command in sorted(set(re.findall(r"python -m flashtex (\w+)", README))):
+    commands = {c for text in PAGES.values() for c in re.findall(r"python -m flashtex (\w+)", text)}
+    assert commands, "no python -m flashtex command found in the docs"
+    for command in sorted(commands):
         try:
             main([command, "--help"])
         except SystemExit as exc:  # argparse exits 0 after printing help

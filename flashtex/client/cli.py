@@ -26,7 +26,7 @@ a bad value) is not retried.
 
 --ray runs the jobs on a Ray cluster instead (pip install 'flashtex[ray]'): one actor per GPU
 (per CPU slot on a node without one), each starting its own ComfyUI with this pack, or, with
---server, one actor per server given, attached to it; see the README's "Many machines".
+--server, one actor per server given, attached to it; see docs/batch.md, "Many machines (Ray)".
 
 Exit status: 0 when every job is done, 1 when some failed or some rows were bad, 2 for bad
 arguments or no usable server. Default server: {DEFAULT_URL}."""

@@ -12,16 +12,17 @@ DEFAULT_WORKFLOW = Path(__file__).resolve().parents[2] / "workflows" / "api" / "
 
 POSITIVE_TITLE = "positive prompt"
 NEGATIVE_TITLE = "negative prompt"
-TEXT_INPUTS = ("text", "prompt", "value")  # CLIPTextEncode, FlashTexSDSOptimize, primitive strings
+TEXT_INPUTS = ("text", "prompt", "value")  # (FlashTex) TextEncode, legacy SDSOptimize, strings
 SEED_INPUTS = {
     "KSampler": ("seed",),
     "KSamplerAdvanced": ("noise_seed",),
     "FlashTexSDSOptimize": ("seed",),
+    "FlashTexSDSOptimizeV2": ("seed",),
     "FlashTexHashGridTexture": ("seed",),
 }
 LOAD_MESH = "FlashTexLoadMesh"
 EXPORT_GLB = "FlashTexExportGLB"
-OPTIMIZE = "FlashTexSDSOptimize"
+OPTIMIZE = "FlashTexSDSOptimize"  # the legacy node, whose prompt input is set too
 
 
 class WorkflowError(ValueError):

@@ -238,7 +238,7 @@ def canonical_cameras(
     distance: float = CANONICAL_DISTANCE,
     fov_deg: float = CANONICAL_FOV_DEG,
 ) -> Cameras:
-    """The FlashTex reference views: front, back, and two raised side views (design.md)."""
+    """The FlashTex reference views: front, back, and two raised side views (docs/design.md)."""
     return orbit_cameras(azimuths_deg, elevations_deg, distance, fov_deg)
 
 

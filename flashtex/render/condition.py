@@ -17,7 +17,7 @@ from .gbuffer import MAX_RENDER_SIZE, RenderMesh, Surface, surface
 from .shading import shade_condition
 from .visibility import downsample
 
-# (metallic, roughness) of the three preset materials, white base colour (design.md).
+# (metallic, roughness) of the three preset materials, white base colour (docs/design.md).
 CONDITION_MATERIALS = ((0.0, 1.0), (0.5, 0.5), (1.0, 0.0))
 
 

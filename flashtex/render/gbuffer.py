@@ -199,3 +199,14 @@ def material_from_maps(maps, surf: Surface) -> dict[str, torch.Tensor]:
         c += width
     out["normal"] = F.normalize(out["normal"], dim=-1, eps=1e-12)
     return out
+
+
+def render_views(mesh: RenderMesh, field: Callable, cameras: Cameras, light, resolution: int) -> torch.Tensor:
+    """(N, R, R, 3) display-sRGB renders of ``field`` on ``mesh`` at the N ``cameras`` under
+    ``light``, black background, no gradient: reference views of a known material (the demo's and
+    the benchmarks' stand-ins for stage-1 images, and FlashTex RenderViews')."""
+    from ..core.color import linear_to_display
+
+    with torch.no_grad():
+        surf = surface(mesh, cameras, resolution, resolution)
+        return linear_to_display(shade_surface(surf, material_from_field(field, surf), light))

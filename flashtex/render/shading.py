@@ -183,7 +183,7 @@ def shade_condition(
         colour = light.diffuse(n) diff_col + light.specular(reflect(-v, n), k_r) (spec_col A + B)
 
     Dielectrics come out brighter than glTF's BRDF (:func:`shade`) by the Fresnel share their
-    diffuse layer should give up (3-16% in the measurements of design.md). Only
+    diffuse layer should give up (3-16% in the measurements of docs/design.md). Only
     :func:`flashtex.render.condition.condition_image` uses it: LightControlNet expects exactly these images.
     Arguments, shapes, clamps and errors as :func:`shade`.
 

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class OptimizeConfig:
-    """Settings of the loop; defaults are the paper's / the official code's (design.md)."""
+    """Settings of the loop; defaults are the paper's / the official code's (docs/design.md)."""
 
     iterations: int = 400
     lr: float = 0.01
@@ -21,7 +21,7 @@ class OptimizeConfig:
     ssim_weight: float = 0.2
     lambda_reg: float = 10.0
     # Material priors (flashtex.stage2.priors): what one light cannot decide. Weights chosen
-    # by the Blender benchmark (README "Fidelity against Blender"): they took a dielectric's
+    # by the Blender benchmark (docs/benchmarks.md, "Fidelity against Blender"): they took a dielectric's
     # recovered metallic from 0.25 to 0.03 and raised held-out PSNR on every asset.
     lambda_metallic_binary: float = 10.0
     lambda_roughness_smooth: float = 100.0

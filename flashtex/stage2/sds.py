@@ -6,7 +6,7 @@ the ControlNet's conditioning image for exactly those views and that light, enco
 to latents, noises them at a diffusion time ``t`` that falls linearly from ``t_max`` to
 ``t_min`` over the run, and asks the guidance for its noise prediction. The loss pulls the
 latents along ``w(t) (eps_pred - eps)`` (Poole et al. 2022) with ``w(t) = sqrt(abar) (1 - abar)``,
-the gradient clipped elementwise (design.md; the official code's settings).
+the gradient clipped elementwise (docs/design.md; the official code's settings).
 
 The diffusion model stays behind :class:`Guidance`; nothing here knows ComfyUI. Conventions:
 renders are (B, H, W, 3) float32 display sRGB in [0, 1] on a black background (as the
@@ -90,7 +90,7 @@ class Guidance(Protocol):
 
 @dataclass(frozen=True)
 class SDSConfig:
-    """SDS settings; defaults are the paper's / the official code's (design.md).
+    """SDS settings; defaults are the paper's / the official code's (docs/design.md).
 
     Attributes:
         condition_mode: the conditioning image the ControlNet takes (``"light"``, ``"depth"``,

@@ -1,7 +1,7 @@
 """Multi-resolution hash-grid texture field (Instant-NGP encoding + a small MLP), plain torch.
 
 The field maps a surface point (normalised mesh space, :mod:`flashtex.mesh.load`) to PBR material
-parameters and follows the :mod:`flashtex.texture.field` protocol. Defaults are FlashTex's (design.md):
+parameters and follows the :mod:`flashtex.texture.field` protocol. Defaults are FlashTex's (docs/design.md):
 16 levels, 2 features per level, hash tables of 2^19 entries, base resolution 16, per-level
 scale 1.447, one hidden layer of 64 ReLU units, 8 outputs.
 

@@ -30,14 +30,13 @@ from guidance_stand_in import PoolGuidance
 from torch.overrides import TorchFunctionMode
 
 import flashtex
-from flashtex.demo import reference_views
 from flashtex.light.builtin import studio_environment
 from flashtex.light.prefiltered import EnvironmentLight
 from flashtex.mesh.normalize import normalize_mesh
 from flashtex.mesh.triangle_mesh import Mesh
 from flashtex.render.cameras import canonical_cameras
 from flashtex.render.condition import render_light_condition
-from flashtex.render.gbuffer import RenderMesh
+from flashtex.render.gbuffer import RenderMesh, render_views
 from flashtex.stage2.config import OptimizeConfig
 from flashtex.stage2.context import StepContext
 from flashtex.stage2.reconstruction import ReconstructionTerm
@@ -59,7 +58,7 @@ def scene():
     rm = RenderMesh.from_mesh(mesh)
     light = EnvironmentLight(studio_environment(32))
     cams = canonical_cameras()
-    refs = reference_views(rm, ProceduralField("checker", 2.0, roughness=0.4), cams, light, RES)
+    refs = render_views(rm, ProceduralField("checker", 2.0, roughness=0.4), cams, light, RES)
     return mesh, rm, light, cams, refs
 
 

@@ -5,13 +5,12 @@ import torch.nn.functional as F
 import trimesh
 
 from flashtex.core.color import linear_to_display
-from flashtex.demo import reference_views
 from flashtex.light.builtin import studio_environment
 from flashtex.light.prefiltered import EnvironmentLight
 from flashtex.mesh.normalize import normalize_mesh
 from flashtex.mesh.triangle_mesh import Mesh
 from flashtex.render.cameras import canonical_cameras, orbit_cameras
-from flashtex.render.gbuffer import RenderMesh, material_from_field, shade_surface, surface
+from flashtex.render.gbuffer import RenderMesh, material_from_field, render_views, shade_surface, surface
 from flashtex.stage2.config import OptimizeConfig
 from flashtex.stage2.loop import optimize_field
 from flashtex.stage2.reconstruction import ReconstructionTerm, jittered
@@ -30,7 +29,7 @@ def setup():
     rm = RenderMesh.from_mesh(mesh)
     light = EnvironmentLight(studio_environment(64))
     cams = canonical_cameras()
-    refs = reference_views(rm, ProceduralField("checker", 2.0, roughness=0.4), cams, light, 64)
+    refs = render_views(rm, ProceduralField("checker", 2.0, roughness=0.4), cams, light, 64)
     return rm, light, cams, refs
 
 

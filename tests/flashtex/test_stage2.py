@@ -9,12 +9,11 @@ import trimesh
 from guidance_stand_in import PoolGuidance
 
 import flashtex.core.draws
-from flashtex.demo import reference_views
 from flashtex.light.builtin import studio_environment
 from flashtex.light.prefiltered import EnvironmentLight
 from flashtex.mesh.triangle_mesh import Mesh
 from flashtex.render.cameras import canonical_cameras
-from flashtex.render.gbuffer import RenderMesh
+from flashtex.render.gbuffer import RenderMesh, render_views
 from flashtex.stage2.config import OptimizeConfig
 from flashtex.stage2.sds import SDSConfig, shading_for, view_prompts
 from flashtex.stage2.train import train_texture
@@ -28,7 +27,7 @@ def scene():
     m = trimesh.creation.icosphere(subdivisions=2)
     mesh = ensure_uv(Mesh(m.vertices.astype("float32") * 0.8, m.faces.astype("int64"), name="ball"))
     light = EnvironmentLight(studio_environment(32))
-    refs = reference_views(
+    refs = render_views(
         RenderMesh.from_mesh(mesh), ProceduralField("checker", 2.0), canonical_cameras(), light, 32
     )
     return mesh, light, refs

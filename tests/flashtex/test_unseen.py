@@ -1,12 +1,11 @@
 import pytest
 import torch
 
-from flashtex.demo import reference_views
 from flashtex.light.builtin import studio_environment
 from flashtex.light.prefiltered import EnvironmentLight
 from flashtex.mesh.surface_points import SurfaceSampler
 from flashtex.render.cameras import orbit_cameras
-from flashtex.render.gbuffer import RenderMesh, surface
+from flashtex.render.gbuffer import RenderMesh, render_views, surface
 from flashtex.stage2.config import OptimizeConfig
 from flashtex.stage2.context import StepContext, surface_neighbours
 from flashtex.stage2.fill import UnseenFillTerm, nearest_points, pixels_showing, unseen_pairs
@@ -102,7 +101,7 @@ def test_fill_paints_the_hidden_wall_like_its_seen_surround(screen):
     it takes the green of the wall round it, not the card's red."""
     mesh, cams = screen
     light = EnvironmentLight(studio_environment(32))
-    refs = reference_views(mesh, CardAndWall(), cams, light, 64)
+    refs = render_views(mesh, CardAndWall(), cams, light, 64)
     probe = torch.rand(2000, 2, generator=torch.Generator().manual_seed(2)) * 0.6 - 0.3
     probe = torch.cat([probe, -torch.ones(2000, 1)], 1)  # well inside the hidden square
     error = {}

@@ -1,0 +1,126 @@
+// FlashTex's frontend extension: upload buttons on LoadMesh (meshes and their sidecar files) and
+// EnvironmentLight (.hdr / .exr), and a mesh file dropped on the canvas becomes a LoadMesh node.
+// Plain JavaScript, nothing to build. Files go through ComfyUI's own POST /upload/image into
+// input/3d/ (the server refuses paths that leave the folder); LoadMesh checks size and face limits
+// when it runs.
+import { app } from "../../scripts/app.js";
+import { api } from "../../scripts/api.js";
+
+const MESH = [".glb", ".gltf", ".obj", ".ply", ".stl"];
+// What a .gltf or .obj may refer to by name: uploaded beside it, under the same names.
+const SIDECARS = [".bin", ".mtl", ".png", ".jpg", ".jpeg", ".webp", ".ktx2"];
+const HDR = [".hdr", ".exr"];
+const SUBFOLDER = "3d";
+
+const UPLOADERS = {
+  FlashTexLoadMesh: { widget: "mesh_file", label: "upload mesh", accept: [...MESH, ...SIDECARS], main: MESH },
+  FlashTexEnvironmentLight: { widget: "environment", label: "upload environment", accept: HDR, main: HDR },
+};
+
+const ext = (name) => name.slice(name.lastIndexOf(".")).toLowerCase();
+
+async function uploadFile(file, overwrite) {
+  const body = new FormData();
+  body.append("image", file);
+  body.append("subfolder", SUBFOLDER);
+  body.append("type", "input");
+  body.append("overwrite", overwrite ? "true" : "false");
+  const response = await api.fetchApi("/upload/image", { method: "POST", body });
+  if (response.status !== 200) {
+    throw new Error(`${file.name}: the server refused the upload (${response.status} ${response.statusText})`);
+  }
+  const data = await response.json();
+  return data.subfolder ? `${data.subfolder}/${data.name}` : data.name;
+}
+
+// The server's current list for the combo (it lists input/ when asked), so a new file shows up.
+async function refreshOptions(node, widgetName) {
+  const response = await api.fetchApi(`/object_info/${encodeURIComponent(node.type)}`);
+  const info = (await response.json())[node.type];
+  const spec = info.input.required[widgetName] || info.input.optional[widgetName];
+  const options = Array.isArray(spec[0]) ? spec[0] : spec[1].options;
+  const widget = node.widgets.find((w) => w.name === widgetName);
+  widget.options.values = options;
+  return widget;
+}
+
+// Upload ``files`` for ``node`` and select the first main file (a mesh, or an environment).
+async function uploadTo(node, files) {
+  const cfg = UPLOADERS[node.type];
+  const accepted = files.filter((f) => cfg.accept.includes(ext(f.name)));
+  const main = accepted.filter((f) => cfg.main.includes(ext(f.name)));
+  if (!main.length) {
+    throw new Error(`none of ${files.map((f) => f.name).join(", ")} is a ${cfg.main.join(" / ")} file`);
+  }
+  // A set (a .gltf and its .bin, an .obj and its .mtl) keeps its names: they refer to each other.
+  const overwrite = accepted.length > 1;
+  let selected = null;
+  for (const file of accepted) {
+    const name = await uploadFile(file, overwrite);
+    if (selected === null && cfg.main.includes(ext(file.name))) selected = name;
+  }
+  const widget = await refreshOptions(node, cfg.widget);
+  widget.value = selected;
+  widget.callback?.(selected);
+  node.setDirtyCanvas?.(true, true);
+  return selected;
+}
+
+function report(error) {
+  const text = `FlashTex upload: ${error.message || error}`;
+  console.warn(text);
+  app.extensionManager?.toast?.add({ severity: "error", summary: "FlashTex", detail: text, life: 8000 });
+}
+
+function pickFiles(accept) {
+  return new Promise((resolve) => {
+    const input = document.createElement("input");
+    input.type = "file";
+    input.multiple = true;
+    input.accept = accept.join(",");
+    input.style.display = "none";
+    input.onchange = () => {
+      resolve(Array.from(input.files));
+      input.remove();
+    };
+    document.body.appendChild(input);
+    input.click();
+  });
+}
+
+app.registerExtension({
+  name: "FlashTex.Upload",
+  nodeCreated(node) {
+    const cfg = UPLOADERS[node.comfyClass || node.type];
+    if (!cfg || node.widgets?.some((w) => w.name === cfg.label)) return;
+    const button = node.addWidget("button", cfg.label, null, async () => {
+      const files = await pickFiles(cfg.accept);
+      if (files.length) await uploadTo(node, files).catch(report);
+    });
+    button.serialize = false; // not a value: saved graphs keep their widgets_values as before
+  },
+  async setup() {
+    // A mesh dropped on the canvas: a LoadMesh node holding it, where it was dropped. Other
+    // files go on to ComfyUI's own handler (images, workflows).
+    const canvas = app.canvasEl || document.getElementById("graph-canvas");
+    if (!canvas) return;
+    canvas.addEventListener(
+      "drop",
+      async (event) => {
+        const files = Array.from(event.dataTransfer?.files || []);
+        if (!files.some((f) => MESH.includes(ext(f.name)))) return;
+        event.preventDefault();
+        event.stopImmediatePropagation();
+        const node = window.LiteGraph.createNode("FlashTexLoadMesh");
+        const [x, y] = app.canvas.convertEventToCanvasOffset(event);
+        node.pos = [x, y];
+        app.graph.add(node);
+        await uploadTo(node, files).catch(report);
+      },
+      true,
+    );
+  },
+});
+
+// For tests and other extensions: the same path the button takes, without the file picker.
+window.flashtexUpload = uploadTo;
