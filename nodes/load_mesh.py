@@ -13,12 +13,13 @@ from ..flashtex.mesh.header import MESH_EXTENSIONS, count_faces
 from ..flashtex.mesh.load import load_mesh
 from ..flashtex.mesh.normalize import UP_AXES
 from ..flashtex.mesh.vase import vase_mesh
+from ..flashtex.texture.samples import textured_vase
 from ._common import CATEGORY, MESH, input_file_digest, node_errors
 from ._inputs import check_memory, finite_numbers
 
 NAME = "FlashTex LoadMesh"
 # Meshes the pack builds itself, so a workflow opens ready to run on a fresh install.
-BUILT_IN = {"built-in: vase": vase_mesh}
+BUILT_IN = {"built-in: vase": vase_mesh, "built-in: textured vase": textured_vase}
 LOWER = "the mesh's triangle count (decimate it) or free memory"
 
 
@@ -32,7 +33,7 @@ class LoadMesh(io.ComfyNode):
             category=CATEGORY,
             description="Load a GLB, glTF, OBJ, PLY or STL mesh from the input folder (input/3d too), "
             "flatten its scene, triangulate it and normalise it to a unit box. The export restores "
-            "the original units and orientation. 'built-in: vase' is a sample mesh to try a workflow on.",
+            "the original units and orientation. The built-in vase (plain, or textured with stripes) is a sample to try a workflow on.",
             inputs=[
                 io.Combo.Input(
                     "mesh_file",

@@ -39,6 +39,10 @@ MODELS_NOTE = """
 
 `python -m flashtex texture MESH "PROMPT"` checks these on the server and lists what is missing.
 """
+# Preview3D's three.js viewer needs room to show the GLB.
+VIEWER_SIZE = [420, 480]
+# Nodes that web/flashtex.js gives an upload button (a widget the schema does not list).
+UPLOAD_BUTTONS = ("FlashTexLoadMesh", "FlashTexEnvironmentLight")
 # Keys of flashtex.client.model_files.MODEL_FILES, the one publication table.
 FILES = {
     "sd15": "v1-5-pruned-emaonly.safetensors",
@@ -263,7 +267,7 @@ RELIGHT_NOTE = """## FlashTex relight preview
 
 Turn the light around a mesh you **already textured** and save the frames as an animated WebP. No model files are needed.
 
-1. **FlashTex LoadMesh**: click *upload mesh* and pick a textured GLB / glTF (for example one FlashTex ExportGLB wrote: download it from Preview3D or `output/flashtex/`). It opens on the untextured `built-in: vase`.
+1. **FlashTex LoadMesh**: click *upload mesh* and pick a textured GLB / glTF (for example one FlashTex ExportGLB wrote: download it from Preview3D or `output/flashtex/`). It opens on `built-in: textured vase`, a sample with stripes baked in.
 2. Optional: an `.hdr` / `.exr` lat-long environment: click *upload environment* on **FlashTex EnvironmentLight** (or keep the built-in studio).
 
 **What happens:** **FlashTex MeshMaterial** takes the file's own base-colour, metallic-roughness and normal textures (missing ones: roughness 0.5, metallic 0, flat), RenderTurntable renders `frames` images with the light turning (`orbit = light`), SaveAnimatedWEBP writes `output/flashtex/relight_preview_*.webp`.
@@ -339,7 +343,7 @@ WORKFLOWS = {
     ),
     "flashtex_relight_preview": (
         {
-            "1": ("FlashTexLoadMesh", {"mesh_file": "built-in: vase"}, None),
+            "1": ("FlashTexLoadMesh", {"mesh_file": "built-in: textured vase"}, None),
             "2": ("FlashTexMeshMaterial", {"mesh": ["1", 0]}, None),
             "3": ("FlashTexEnvironmentLight", {}, None),
             "4": (
@@ -375,7 +379,13 @@ def model_properties(cls: str, given: dict) -> list[dict]:
         if m is None:
             continue
         names = m.save_as or m.files
-        out += [{"name": n, "url": u, "directory": m.folder} for n, u in zip(names, m.urls(), strict=True)]
+        # The frontend offers downloads of .safetensors / .sft files only (it refuses others with
+        # an error in the dialog); the note's table names the rest.
+        out += [
+            {"name": n, "url": u, "directory": m.folder}
+            for n, u in zip(names, m.urls(), strict=True)
+            if n.endswith((".safetensors", ".sft"))
+        ]
     return out
 
 
@@ -462,14 +472,17 @@ def build(graph: dict, note: str, object_info: dict) -> tuple[dict, dict]:
                 values.append("")
             elif ws.kind == "upload":
                 values.append("image")
-        height = 46 + 24 * (len(values) + sum(1 for s in ui_inputs if "widget" not in s))
+            elif ws.kind == "extra":
+                values.append("")  # an extension's own widget (Preview3D's viewer): as the frontend saves it
+        buttons = 1 if cls in UPLOAD_BUTTONS else 0
+        height = 46 + 24 * (len(values) + buttons + sum(1 for s in ui_inputs if "widget" not in s))
         found = model_properties(cls, graph[nid][1])
         models = {"models": found} if found else {}
         node = {
             "id": int(nid),
             "type": cls,
             "pos": [460 + 380 * col[nid], 80 + rows[col[nid]]],
-            "size": [340, height],
+            "size": VIEWER_SIZE if cls == "Preview3D" else [340, height],
             "flags": {},
             "order": index + 1,
             "mode": 0,
@@ -480,7 +493,7 @@ def build(graph: dict, note: str, object_info: dict) -> tuple[dict, dict]:
         }
         if title:
             node["title"] = title
-        rows[col[nid]] += height + 60
+        rows[col[nid]] += node["size"][1] + 60
         nodes.append(node)
     for node in nodes:
         info = object_info[node["type"]]

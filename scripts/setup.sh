@@ -40,6 +40,14 @@ if [ ! -f .venv/comfyui/main.py ]; then
     rm -f .venv/comfyui/extra_model_paths.yaml
 fi
 
+# The newest frontend on PyPI beside the one ComfyUI 0.3.75 pins, in its own folder: the browser
+# tests run against both (ComfyUI's --front-end-root), as users run newer frontends.
+NEW_FRONTEND=1.62.3
+if [ ! -f ".venv/frontends/$NEW_FRONTEND/comfyui_frontend_package/static/index.html" ]; then
+    echo "[setup] ComfyUI frontend $NEW_FRONTEND (for the browser tests)"
+    pipi --no-deps --target ".venv/frontends/$NEW_FRONTEND" "comfyui-frontend-package==$NEW_FRONTEND"
+fi
+
 if [ ! -f .venv/node/node_modules/gltf-validator/package.json ]; then
     echo "[setup] Khronos glTF validator (npm)"
     mkdir -p .venv/node

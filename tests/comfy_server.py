@@ -145,10 +145,16 @@ class ComfyServer(ComfyProcess):
     """One ComfyUI process with a private home in ``base_dir`` and this pack linked in; the
     helpers below drive it as the frontend does."""
 
-    def __init__(self, base_dir: Path, port: int | None = None, env: dict[str, str] | None = None) -> None:
+    def __init__(
+        self,
+        base_dir: Path,
+        port: int | None = None,
+        env: dict[str, str] | None = None,
+        extra_args: tuple[str, ...] = (),
+    ) -> None:
         if not (COMFY_DIR / "main.py").is_file():
             raise RuntimeError(f"no ComfyUI at {COMFY_DIR}; run scripts/setup.sh first")
-        super().__init__(COMFY_DIR, port, base_dir, args=PRIVATE_ARGS, env=env)
+        super().__init__(COMFY_DIR, port, base_dir, args=(*PRIVATE_ARGS, *extra_args), env=env)
 
     @property
     def input_dir(self) -> Path:

@@ -324,7 +324,11 @@ async function main() {
   process.stdout.write(JSON.stringify(result) + '\n');
 }
 
-main().catch((e) => {
-  process.stdout.write(JSON.stringify({ fatal: String(e && e.stack ? e.stack : e) }) + '\n');
-  process.exit(1);
-});
+module.exports = { CHROMIUM, chromium, openDialogs, closeDialogs, toasts, clearToasts, expectTemplateBrowser };
+
+if (require.main === module) {
+  main().catch((e) => {
+    process.stdout.write(JSON.stringify({ fatal: String(e && e.stack ? e.stack : e) }) + '\n');
+    process.exit(1);
+  });
+}

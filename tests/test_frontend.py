@@ -121,7 +121,15 @@ def test_ui_workflow_loads_cleanly(frontend, path):
     assert r["load_error"] is None, r["load_error"]
     assert r["missing_nodes_dialog"] is None, r["missing_nodes_dialog"]
     assert not r["unregistered"], f"nodes the frontend could not make: {r['unregistered']}"
-    assert not r["other_dialogs"], r["other_dialogs"]
+    # A workflow that loads model files opens the frontend's missing-models dialog (this server has
+    # none), listing what its loaders' ``properties.models`` offer; any other dialog is a fault.
+    models = [
+        m["name"] for n in json.loads(path.read_text())["nodes"] for m in n["properties"].get("models", [])
+    ]
+    others = [d for d in r["other_dialogs"] if not (models and d.startswith("Missing Models"))]
+    assert not others, others
+    for name in models:
+        assert any(name[:20] in d for d in r["other_dialogs"]), (name, r["other_dialogs"])
     bad_toasts = [t for t in r["toasts"] if t["severity"] in ("warn", "error", "unknown")]
     assert not bad_toasts, bad_toasts
     assert not r["new_errors"], "console errors beyond the bare page's:\n" + "\n".join(
@@ -162,3 +170,76 @@ def test_widget_layouts_match_the_frontend(frontend, comfy):
                 "workflow_check": [s.input.name + ":" + s.kind for s in slots],
             }
     assert not wrong, json.dumps(wrong, indent=1)
+
+
+UPLOAD_SCRIPT = REPO / "tests" / "frontend_upload.js"
+NEW_FRONTEND = REPO / ".venv" / "frontends" / "1.62.3" / "comfyui_frontend_package" / "static"
+# Smaller sizes for 2 CPU cores: the run checks the path from click to viewer, not the texture.
+FAST = {
+    "FlashTexSDSOptimizeV2": {"iterations": 10, "resolution": 64},
+    "FlashTexBakeUV": {"resolution": 512},
+    "FlashTexRenderTurntable": {"frames": 2, "size": 64},
+    "FlashTexRenderViews": {"tile_size": 64},
+    "FlashTexHashGridTexture": {"levels": 4, "log2_table_size": 12, "hidden": 16},
+}
+
+
+@pytest.fixture(scope="module", params=["1.32.9", "1.62.3"], ids=["frontend-1.32.9", "frontend-1.62.3"])
+def upload_server(request, comfy, tmp_path_factory):
+    """The server with the frontend ComfyUI 0.3.75 ships, and one with the newest on PyPI."""
+    if request.param == "1.32.9":
+        yield comfy
+        return
+    if not (NEW_FRONTEND / "index.html").is_file():
+        pytest.fail(f"no frontend {request.param} at {NEW_FRONTEND}; run scripts/setup.sh")
+    from comfy_server import ComfyServer
+
+    server = ComfyServer(
+        tmp_path_factory.mktemp("comfy_new_frontend"), extra_args=("--front-end-root", str(NEW_FRONTEND))
+    )
+    server.start()
+    try:
+        yield server
+    finally:
+        server.close()
+
+
+def test_upload_button_to_the_glb_in_preview3d(upload_server, tmp_path):
+    """The reference-images workflow as an artist first meets it: click LoadMesh's upload button,
+    pick a mesh in the file chooser, queue, and the GLB shows in Preview3D's viewer."""
+    missing = _browser_missing()
+    if missing:
+        if os.environ.get("FLASHTEX_REQUIRE_BROWSER"):
+            pytest.fail(f"FLASHTEX_REQUIRE_BROWSER is set but {missing} is missing; run scripts/setup.sh")
+        pytest.skip(f"no headless browser: {missing} missing")
+    import trimesh
+    from PIL import Image, ImageChops
+
+    mesh = tmp_path / f"artist_{tmp_path.name[-6:]}.glb"
+    trimesh.creation.icosphere(subdivisions=2).export(mesh)
+    target = upload_server.input_dir / "3d" / mesh.name
+    assert not target.exists()  # the "before": nothing there until the upload
+    out = tmp_path / "shots"
+    cmd = ["node", str(UPLOAD_SCRIPT), "--url", upload_server.url, "--out", str(out), "--mesh", str(mesh)]
+    cmd += [
+        "--workflow",
+        str(REPO / "workflows" / "flashtex_reference_images.json"),
+        "--set",
+        json.dumps(FAST),
+    ]
+    run = subprocess.run(cmd, capture_output=True, text=True, timeout=500, cwd=REPO, check=False)
+    lines = run.stdout.strip().splitlines()
+    assert lines, run.stderr[-3000:]
+    result = json.loads(lines[-1])
+    assert "fatal" not in result, result["fatal"] + run.stderr[-2000:]
+    assert ".glb" in result["chooser_accepts"] and ".gltf" in result["chooser_accepts"]
+    assert result["widget_value"] == f"3d/{mesh.name}"
+    assert target.read_bytes() == mesh.read_bytes()
+    assert result["prompt"]["status"]["status_str"] == "success", result["prompt"]
+    assert not result["page_errors"], result["page_errors"]
+    # The viewer: empty before the run, the GLB drawn after it (a part of it changed, not noise).
+    before, after = (Image.open(out / f"viewer_{k}.png").convert("L") for k in ("before", "after"))
+    changed = sum(v > 30 for v in ImageChops.difference(before, after).getdata()) / (
+        before.width * before.height
+    )
+    assert changed > 0.05, f"Preview3D looks the same after the run ({changed:.1%} of it changed)"

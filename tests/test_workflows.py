@@ -267,8 +267,8 @@ def _plant_ui(ui: dict, defect: str) -> None:
         _ui_node(ui, "SaveAnimatedWEBP")["inputs"][0]["link"] = None
     elif defect == "combo":
         _ui_node(ui, "FlashTexRenderTurntable")["widgets_values"][0] = "sideways"
-    elif defect == "file":
-        pass  # checked without artist_files
+    elif defect == "file":  # a mesh the server does not have (checked without artist_files)
+        _ui_node(ui, "FlashTexLoadMesh")["widgets_values"][0] = "3d/missing_mesh.glb"
 
 
 UI_DEFECTS = {
@@ -327,3 +327,43 @@ def test_ui_check_accepts_the_frontends_own_templates(object_info):
             failures[path.name] = problems[:5]
     assert checked >= 50, f"only {checked} templates checked in {roots}"
     assert not failures, json.dumps(failures, indent=1)
+
+
+@pytest.fixture(scope="module")
+def fresh_server(tmp_path_factory):
+    """A server as a fresh install has it: nothing in input/, no model files."""
+    from comfy_server import ComfyServer
+
+    server = ComfyServer(tmp_path_factory.mktemp("fresh"))
+    server.start()
+    try:
+        assert not any((server.base / "input").rglob("*.*"))
+        yield server
+    finally:
+        server.close()
+
+
+@pytest.mark.parametrize("path", API_FILES, ids=_id)
+def test_every_workflow_validates_on_a_fresh_install(path, fresh_server):
+    """POST /prompt validates each shipped workflow on a server with an empty input folder: the
+    model-free ones are accepted; the others are refused only at their model loaders, each
+    naming a file of the publication table (flashtex.client.model_files)."""
+    from flashtex.client.model_files import MODEL_FILES
+
+    graph = load(path)
+    r = requests.post(fresh_server.url + "/prompt", json={"prompt": graph, "client_id": "fresh"}, timeout=60)
+    if r.status_code == 200:  # validated; the run itself is not wanted here
+        requests.post(fresh_server.url + "/queue", json={"clear": True}, timeout=30)
+        requests.post(fresh_server.url + "/interrupt", timeout=30)
+    needs_models = any(n["class_type"] in MODEL_LOADERS for n in graph.values())
+    if not needs_models:
+        assert r.status_code == 200, r.text[:2000]
+        return
+    assert r.status_code == 400, r.text[:500]
+    errors = r.json()["node_errors"]
+    assert errors, r.text[:2000]
+    for node_id, err in errors.items():
+        assert graph[node_id]["class_type"] in MODEL_LOADERS, (node_id, err)
+        for e in err["errors"]:
+            assert e["type"] == "value_not_in_list", e
+            assert e["extra_info"]["received_value"].lower() in MODEL_FILES, e

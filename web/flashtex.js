@@ -93,11 +93,13 @@ app.registerExtension({
   nodeCreated(node) {
     const cfg = UPLOADERS[node.comfyClass || node.type];
     if (!cfg || node.widgets?.some((w) => w.name === cfg.label)) return;
-    const button = node.addWidget("button", cfg.label, null, async () => {
+    const pick = async () => {
       const files = await pickFiles(cfg.accept);
       if (files.length) await uploadTo(node, files).catch(report);
-    });
-    button.serialize = false; // not a value: saved graphs keep their widgets_values as before
+    };
+    // Not a value: neither saved in widgets_values nor sent to the server.
+    const button = node.addWidget("button", cfg.label, null, pick, { serialize: false });
+    button.serialize = false;
   },
   async setup() {
     // A mesh dropped on the canvas: a LoadMesh node holding it, where it was dropped. Other

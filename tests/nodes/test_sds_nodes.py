@@ -154,3 +154,69 @@ def test_light_controlnet_refuses_nan_and_infinity_naming_the_input(comfy, model
         g["9"]["inputs"][name] = value
         answer, result = queue_json(comfy, g)
         assert refused_inputs(answer, result, "9") == [name], (value, answer, result)
+
+
+# Settings away from their defaults, so a knob the split nodes failed to pass on would show.
+KNOBS_SDS = {"cfg": 30.0, "t_max": 0.2, "t_min": 0.05, "grad_clip": 0.2}
+KNOBS_STAGE2 = {"lr": 0.02, "lambda_fill": 5.0, "jitter_deg": 0.5, "pixel_jitter": 0.5}
+# graph() sets warmup 1 and batch_size 2 on the single node; the split graph sets the same.
+
+
+def split_graph(mesh_file: str, prefix: str, iterations: int = 4) -> dict:
+    """:func:`graph` with the split nodes: FlashTex TextEncode (the prompt typed once),
+    SDSGuidance, Stage2Settings and the 10-input SDSOptimize."""
+    g = graph(mesh_file, prefix, iterations)
+    g["7"] = node("FlashTexTextEncode", clip=["6", 0], text="a glazed ceramic ball")
+    g["18"] = node(
+        "FlashTexSDSGuidance",
+        model=["3", 0],
+        positive=["9", 0],
+        negative=["9", 1],
+        vae=["5", 0],
+        sds_control=["9", 2],
+        batch_size=2,
+        **{"lambda_sds": 1.0, "control_strength_start": 1.0, "control_strength_end": 0.0, **KNOBS_SDS},
+    )
+    defaults = {"lambda_recon": 1000.0, "lambda_reg": 10.0, "lambda_metallic_binary": 10.0}
+    defaults |= {"lambda_roughness_smooth": 100.0, "lambda_bump": 10.0, "occlusion": False}
+    g["19"] = node("FlashTexStage2Settings", warmup=1, **{**defaults, **KNOBS_STAGE2})
+    g["15"] = node(
+        "FlashTexSDSOptimizeV2",
+        mesh=["1", 0],
+        texture=["14", 0],
+        reference_views=["13", 0],
+        views=["2", 1],
+        light=["2", 2],
+        guidance=["18", 0],
+        settings=["19", 0],
+        iterations=iterations,
+        resolution=64,
+        seed=3,
+    )
+    return g
+
+
+def test_the_split_nodes_give_the_same_run_as_the_single_node(comfy, models, ball):
+    """SDSGuidance + Stage2Settings + SDSOptimize against the legacy single node, same settings
+    and seed: the same trained texture, so the same GLB bytes (CPU runs are deterministic)."""
+    old = graph(ball, "flashtex/equal_old", iterations=6, **KNOBS_SDS, **KNOBS_STAGE2)
+    old["15"]["inputs"]["seed"] = 3
+    new = split_graph(ball, "flashtex/equal_new", iterations=6)
+    a, b = comfy.run(old), comfy.run(new)
+    assert a.ok and b.ok, a.error_text() + b.error_text()
+    old_glb, new_glb = comfy.saved_glb(a, "17").read_bytes(), comfy.saved_glb(b, "17").read_bytes()
+    assert old_glb == new_glb
+    # And the check can fail: one knob changed gives another texture.
+    new["19"]["inputs"]["lambda_fill"] = 0.0
+    c = comfy.run(new)
+    assert c.ok and comfy.saved_glb(c, "17").read_bytes() != old_glb
+
+
+def test_sds_guidance_without_sds_control_on_controlled_conditioning_names_the_fix(comfy, models, ball):
+    g = split_graph(ball, "flashtex/split_nocontrol")
+    del g["18"]["inputs"]["sds_control"]
+    result = comfy.run(g)
+    assert (
+        "FlashTex SDSGuidance: the conditioning carries a ControlNet but sds_control is not connected"
+        in (result.error["exception_message"])
+    )
