@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import weakref
+
 from comfy_api.latest import io
 
 from ..flashtex.core.budget import condition_bytes, images_bytes
@@ -14,6 +16,21 @@ from ._common import CATEGORY, LIGHT, MESH, VIEWS, keep_device, node_errors, wor
 from ._inputs import check_memory
 
 NAME = "FlashTex RenderLightCondition"
+# The mode of each sheet this node made, by the tensor's identity (ComfyUI hands every consumer
+# the same object): LightControlNetApply reads it instead of asking again. An entry goes with its
+# tensor. (Tensors compare elementwise, so they cannot be dictionary keys themselves.)
+_SHEETS: dict[int, tuple[weakref.ref, str]] = {}
+
+
+def remember_mode(sheet, mode: str) -> None:
+    key = id(sheet)
+    _SHEETS[key] = (weakref.ref(sheet, lambda _, k=key: _SHEETS.pop(k, None)), mode)
+
+
+def sheet_mode(image) -> str | None:
+    """The mode RenderLightCondition rendered ``image`` in, or None for any other image."""
+    entry = _SHEETS.get(id(image))
+    return entry[1] if entry is not None and entry[0]() is image else None
 
 
 class RenderLightCondition(io.ComfyNode):
@@ -63,12 +80,6 @@ class RenderLightCondition(io.ComfyNode):
                 io.Image.Output("condition", display_name="condition"),
                 VIEWS.Output("views_used", display_name="views_used"),
                 LIGHT.Output("light_used", display_name="light_used"),
-                io.Combo.Output(
-                    "mode_used",
-                    display_name="mode",
-                    options=list(CONDITION_MODES),
-                    tooltip="What the sheet shows: link it to LightControlNetApply's mode, so the two agree.",
-                ),
             ],
         )
 
@@ -98,4 +109,5 @@ class RenderLightCondition(io.ComfyNode):
                 supersample=supersample,
             )
             sheet = combine_grid(tiles, grid_rows, len(views) // grid_rows).to(keep_device())
-        return io.NodeOutput(sheet, views, light, mode)
+            remember_mode(sheet, mode)
+        return io.NodeOutput(sheet, views, light)

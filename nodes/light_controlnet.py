@@ -9,8 +9,27 @@ from ..flashtex.render.condition import CONDITION_MODES
 from ._common import CATEGORY, CONTROL, node_errors
 from ._guidance import SDSControl, apply_controlnet
 from ._inputs import finite_numbers
+from .light_condition import sheet_mode
 
 NAME = "FlashTex LightControlNetApply"
+FROM_SHEET = "from the sheet"
+
+
+def _mode(chosen: str, of_sheet: str | None) -> str:
+    """The condition mode: the sheet's own, checked against an explicit choice."""
+    if of_sheet is None:
+        if chosen == FROM_SHEET:
+            raise ValueError(
+                "the image is not a RenderLightCondition sheet, so its mode cannot be read; set mode to "
+                f"what it shows ({', '.join(CONDITION_MODES)})"
+            )
+        return chosen
+    if chosen not in (FROM_SHEET, of_sheet):
+        raise ValueError(
+            f"mode is {chosen!r} but the image is RenderLightCondition's {of_sheet!r} sheet; set mode to "
+            f"{FROM_SHEET!r} (or to {of_sheet!r}), or render the sheet in {chosen!r} mode"
+        )
+    return of_sheet
 
 
 class LightControlNetApply(io.ComfyNode):
@@ -33,11 +52,11 @@ class LightControlNetApply(io.ComfyNode):
                 io.Image.Input("image", tooltip="The conditioning sheet from RenderLightCondition."),
                 io.Combo.Input(
                     "mode",
-                    options=list(CONDITION_MODES),
-                    default="light",
-                    tooltip="What the image shows: link RenderLightCondition's mode output here (the "
-                    "shipped workflows do), and SDS renders the same kind per view. light: LightControlNet "
-                    "(relightable); depth: depth ControlNet.",
+                    options=[FROM_SHEET, *CONDITION_MODES],
+                    default=FROM_SHEET,
+                    tooltip="What the image shows; SDS renders the same kind per view. 'from the sheet' "
+                    "reads it from RenderLightCondition's sheet. light: LightControlNet (relightable); "
+                    "depth: depth ControlNet. For an image of your own, choose its mode.",
                 ),
                 io.Float.Input(
                     "strength",
@@ -80,6 +99,7 @@ class LightControlNetApply(io.ComfyNode):
         with node_errors(NAME):
             if start_percent > end_percent:
                 raise ValueError(f"start_percent ({start_percent}) is after end_percent ({end_percent})")
+            mode = _mode(mode, sheet_mode(image))
             control = SDSControl(control_net, mode, vae)
             pos, neg = apply_controlnet(
                 positive, negative, control, image, strength, (start_percent, end_percent)

@@ -33,7 +33,8 @@ class LoadMesh(io.ComfyNode):
             category=CATEGORY,
             description="Load a GLB, glTF, OBJ, PLY or STL mesh from the input folder (input/3d too), "
             "flatten its scene, triangulate it and normalise it to a unit box. The export restores "
-            "the original units and orientation. The built-in vase (plain, or textured with stripes) is a sample to try a workflow on.",
+            "the original units and orientation. The built-in vase (plain, or textured with stripes) is a "
+            "sample to try a workflow on.",
             inputs=[
                 io.Combo.Input(
                     "mesh_file",

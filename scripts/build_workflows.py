@@ -117,7 +117,6 @@ def text_to_texture(checkpoint: str, control: str, depth: bool) -> dict:
                 "negative": [NEG, 0],
                 "control_net": [CN, 0],
                 "image": [CONDITION, 0],
-                "mode": [CONDITION, 3],  # what the sheet shows, set once in RenderLightCondition
                 "strength": 0.8 if depth else 1.0,
             },
             None,
@@ -214,7 +213,7 @@ Defaults are the paper's (CFG 50, t 0.1 -> 0.02, ControlNet strength 1 -> 0, bat
 
 DEPTH_NOTE = """## FlashTex: fast depth-ControlNet variant
 
-The paper's faster, non-relightable variant: the stock SD1.5 depth ControlNet conditions on depth renders and SDS shades plain albedo (RenderLightCondition in `depth` mode; its *mode* output sets LightControlNetApply's). Lighting may end up baked into the albedo.
+The paper's faster, non-relightable variant: the stock SD1.5 depth ControlNet conditions on depth renders and SDS shades plain albedo (RenderLightCondition in `depth` mode; LightControlNetApply reads the mode from its sheet). Lighting may end up baked into the albedo.
 
 1. {mesh}
 2. Prompt in **Positive prompt**; queue.
@@ -429,9 +428,12 @@ def build(graph: dict, note: str, object_info: dict) -> tuple[dict, dict]:
     api: dict = {}
     for nid, (cls, given, title) in graph.items():
         info = object_info[cls]
+        # An extension's own widget (Preview3D's viewer) goes into the prompt too, as "" (the
+        # frontend's export does the same; the server ignores it).
+        extra = {ws.input.name: "" for ws in widget_slots(info) if ws.kind == "extra"}
         api[nid] = {
             "class_type": cls,
-            "inputs": full_inputs(info, given),
+            "inputs": {**full_inputs(info, given), **extra},
             "_meta": {"title": title or info.get("display_name") or cls},
         }
     col = depths(graph)

@@ -5,7 +5,9 @@
 // prints one JSON object on stdout (the screenshots go to --out).
 //
 //   node tests/frontend_upload.js --url URL --workflow FILE.json --mesh FILE --out DIR [--set JSON]
+//        [--drop NAME] [--upload-only]
 //
+// --drop NAME: also drop the mesh on the canvas as a file called NAME (a LoadMesh node is made).
 // --set: {"NodeType": {"widget": value}} applied after loading (smaller sizes for 2 CPU cores).
 'use strict';
 
@@ -24,6 +26,7 @@ function parseArgs(argv) {
     else if (a === '--out') args.out = argv[++i];
     else if (a === '--set') args.set = JSON.parse(argv[++i]);
     else if (a === '--upload-only') args.uploadOnly = true;
+    else if (a === '--drop') args.drop = argv[++i];
   }
   return args;
 }
@@ -69,11 +72,18 @@ async function viewerBox(page) {
   });
 }
 
+// The server's history as JSON; a hostile earlier prompt may have left NaN in it (Python's
+// json writes it), which only the ids and statuses read here need not survive.
+async function history(url) {
+  const text = await (await fetch(new URL('/api/history?max_items=64', url))).text();
+  return JSON.parse(text.replace(/\b(-?Infinity|NaN)\b/g, 'null'));
+}
+
 async function waitForIdle(url, after, timeoutMs) {
   const deadline = Date.now() + timeoutMs;
   while (Date.now() < deadline) {
     const q = await (await fetch(new URL('/api/queue', url))).json();
-    const h = await (await fetch(new URL('/api/history?max_items=8', url))).json();
+    const h = await history(url);
     const done = Object.entries(h).filter(([id]) => !after.has(id));
     if (!q.queue_running.length && !q.queue_pending.length && done.length) return done[0];
     await new Promise((r) => setTimeout(r, 1000));
@@ -155,6 +165,31 @@ async function main() {
     });
     await page.screenshot({ path: path.join(args.out, 'after_upload.png') });
     result.steps.push('uploaded');
+
+    // A mesh dropped on the canvas becomes a LoadMesh node holding it.
+    if (args.drop) {
+      const bytes = Array.from(fs.readFileSync(args.mesh));
+      result.dropped = await page.evaluate(async ([data, name]) => {
+        const app = window.app;
+        const count = () => app.graph.nodes.filter((n) => n.type === 'FlashTexLoadMesh').length;
+        const before = count();
+        const file = new File([new Uint8Array(data)], name, { type: 'model/gltf-binary' });
+        const transfer = new DataTransfer();
+        transfer.items.add(file);
+        const canvas = app.canvas.canvas;
+        const r = canvas.getBoundingClientRect();
+        const at = { clientX: r.left + 700, clientY: r.top + 600, bubbles: true, cancelable: true, dataTransfer: transfer };
+        canvas.dispatchEvent(new DragEvent('dragover', at));
+        canvas.dispatchEvent(new DragEvent('drop', at));
+        for (let i = 0; i < 100 && count() === before; i++) await new Promise((res) => setTimeout(res, 100));
+        const made = app.graph.nodes.filter((n) => n.type === 'FlashTexLoadMesh').at(-1);
+        for (let i = 0; i < 100; i++) {
+          if (String(made.widgets.find((w) => w.name === 'mesh_file').value).endsWith(name)) break;
+          await new Promise((res) => setTimeout(res, 100));
+        }
+        return { before, after: count(), value: made.widgets.find((w) => w.name === 'mesh_file').value };
+      }, [bytes, args.drop]);
+    }
     if (args.uploadOnly) {
       process.stdout.write(JSON.stringify(result) + '\n');
       return;
@@ -163,7 +198,7 @@ async function main() {
     const box = await viewerBox(page);
     result.viewer_box = box;
     await page.screenshot({ path: path.join(args.out, 'viewer_before.png'), clip: box });
-    const before = new Set(Object.keys(await (await fetch(new URL('/api/history', args.url))).json()));
+    const before = new Set(Object.keys(await history(args.url)));
     const t0 = Date.now();
     await page.evaluate(async () => window.app.queuePrompt(0, 1));
     const done = await waitForIdle(args.url, before, 600000);

@@ -123,17 +123,24 @@ def test_ui_workflow_loads_cleanly(frontend, path):
     assert not r["unregistered"], f"nodes the frontend could not make: {r['unregistered']}"
     # A workflow that loads model files opens the frontend's missing-models dialog (this server has
     # none), listing what its loaders' ``properties.models`` offer; any other dialog is a fault.
-    models = [
-        m["name"] for n in json.loads(path.read_text())["nodes"] for m in n["properties"].get("models", [])
-    ]
+    nodes = json.loads(path.read_text())["nodes"]
+    models = [m["name"] for n in nodes for m in n["properties"].get("models", [])]
     others = [d for d in r["other_dialogs"] if not (models and d.startswith("Missing Models"))]
     assert not others, others
     for name in models:
         assert any(name[:20] in d for d in r["other_dialogs"]), (name, r["other_dialogs"])
     bad_toasts = [t for t in r["toasts"] if t["severity"] in ("warn", "error", "unknown")]
     assert not bad_toasts, bad_toasts
-    assert not r["new_errors"], "console errors beyond the bare page's:\n" + "\n".join(
-        e["text"][:500] for e in r["new_errors"]
+    # The missing-models dialog asks each download's size from its URL, which this offline
+    # server's CSP (and the test's network) refuses: those errors are the dialog's, expected here.
+    urls = [m["url"] for n in nodes for m in n["properties"].get("models", [])]
+    new_errors = [
+        e
+        for e in r["new_errors"]
+        if not (any(u in e["text"] for u in urls) or e["text"].startswith("Error fetching file size"))
+    ]
+    assert not new_errors, "console errors beyond the bare page's:\n" + "\n".join(
+        e["text"][:500] for e in new_errors
     )
     data = json.loads(path.read_text())
     assert r["node_count"] == len(data["nodes"])
@@ -201,12 +208,13 @@ def upload_server(request, comfy, tmp_path_factory):
     try:
         yield server
     finally:
-        server.close()
+        server.stop()
 
 
 def test_upload_button_to_the_glb_in_preview3d(upload_server, tmp_path):
     """The reference-images workflow as an artist first meets it: click LoadMesh's upload button,
-    pick a mesh in the file chooser, queue, and the GLB shows in Preview3D's viewer."""
+    pick a mesh in the file chooser, drop another on the canvas, queue, and the GLB shows in
+    Preview3D's viewer."""
     missing = _browser_missing()
     if missing:
         if os.environ.get("FLASHTEX_REQUIRE_BROWSER"):
@@ -221,12 +229,9 @@ def test_upload_button_to_the_glb_in_preview3d(upload_server, tmp_path):
     assert not target.exists()  # the "before": nothing there until the upload
     out = tmp_path / "shots"
     cmd = ["node", str(UPLOAD_SCRIPT), "--url", upload_server.url, "--out", str(out), "--mesh", str(mesh)]
-    cmd += [
-        "--workflow",
-        str(REPO / "workflows" / "flashtex_reference_images.json"),
-        "--set",
-        json.dumps(FAST),
-    ]
+    dropped = f"dropped_{tmp_path.name[-6:]}.glb"
+    workflow = REPO / "workflows" / "flashtex_reference_images.json"
+    cmd += ["--workflow", str(workflow), "--set", json.dumps(FAST), "--drop", dropped]
     run = subprocess.run(cmd, capture_output=True, text=True, timeout=500, cwd=REPO, check=False)
     lines = run.stdout.strip().splitlines()
     assert lines, run.stderr[-3000:]
@@ -235,6 +240,9 @@ def test_upload_button_to_the_glb_in_preview3d(upload_server, tmp_path):
     assert ".glb" in result["chooser_accepts"] and ".gltf" in result["chooser_accepts"]
     assert result["widget_value"] == f"3d/{mesh.name}"
     assert target.read_bytes() == mesh.read_bytes()
+    # The drop: a second LoadMesh node, holding the dropped file, which is now in input/3d.
+    assert result["dropped"] == {"before": 1, "after": 2, "value": f"3d/{dropped}"}, result["dropped"]
+    assert (upload_server.input_dir / "3d" / dropped).read_bytes() == mesh.read_bytes()
     assert result["prompt"]["status"]["status_str"] == "success", result["prompt"]
     assert not result["page_errors"], result["page_errors"]
     # The viewer: empty before the run, the GLB drawn after it (a part of it changed, not noise).

@@ -340,7 +340,7 @@ def fresh_server(tmp_path_factory):
         assert not any((server.base / "input").rglob("*.*"))
         yield server
     finally:
-        server.close()
+        server.stop()
 
 
 @pytest.mark.parametrize("path", API_FILES, ids=_id)

@@ -28,4 +28,6 @@ def textured_vase(resolution: int = 512) -> Mesh:
     mesh = ensure_uv(vase_mesh(), "auto", resolution)
     maps = bake_field(mesh, VASE_MATERIAL, resolution)
     rm = np.concatenate([maps.roughness, maps.metallic], axis=-1)
-    return replace(mesh, name="textured vase", texture=maps.albedo, roughness_metallic=rm, normal_map=maps.normal)
+    return replace(
+        mesh, name="textured vase", texture=maps.albedo, roughness_metallic=rm, normal_map=maps.normal
+    )

@@ -20,7 +20,8 @@ from hostile import HOSTILE, queue_json, refused_inputs
 
 PACK_PREFIX = "FlashTex"
 # Nodes whose FLOAT inputs are tested with the tiny diffusion models in test_sds_nodes.py.
-TESTED_WITH_MODELS = {"FlashTexLightControlNetApply"}
+# Their hostile numbers are tried in tests/nodes/test_sds_nodes.py, which has the models.
+TESTED_WITH_MODELS = {"FlashTexLightControlNetApply", "FlashTexSDSGuidance"}
 
 
 @pytest.fixture(scope="module")
@@ -69,6 +70,33 @@ def base_graph(mesh_file: str) -> dict:
         "10": sds_optimize(["1", 0], ["5", 0], ["9", 0], iterations=1, resolution=64, views=["8", 1]),
         "11": node("FlashTexRenderTurntable", mesh=["10", 1], texture=["10", 0], **turntable),
         "12": node("PreviewImage", images=["11", 0]),
+        "13": node(
+            "FlashTexStage2Settings",
+            lr=0.01,
+            lambda_recon=1000.0,
+            lambda_reg=10.0,
+            lambda_metallic_binary=10.0,
+            lambda_roughness_smooth=100.0,
+            lambda_bump=10.0,
+            lambda_fill=10.0,
+            occlusion=False,
+            jitter_deg=1.0,
+            pixel_jitter=1.0,
+            warmup=50,
+        ),
+        "14": node(
+            "FlashTexSDSOptimizeV2",
+            mesh=["1", 0],
+            texture=["5", 0],
+            reference_views=["9", 0],
+            views=["8", 1],
+            settings=["13", 0],
+            iterations=1,
+            resolution=64,
+            seed=0,
+        ),
+        "15": node("FlashTexRenderTurntable", mesh=["14", 1], texture=["14", 0], **turntable),
+        "16": node("PreviewImage", images=["15", 0]),
     }
 
 

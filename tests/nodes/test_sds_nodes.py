@@ -220,3 +220,26 @@ def test_sds_guidance_without_sds_control_on_controlled_conditioning_names_the_f
         "FlashTex SDSGuidance: the conditioning carries a ControlNet but sds_control is not connected"
         in (result.error["exception_message"])
     )
+
+
+def test_light_controlnet_reads_the_sheets_mode_and_refuses_another(comfy, models, ball):
+    g = split_graph(ball, "flashtex/mode_mismatch", iterations=1)
+    g["9"]["inputs"]["mode"] = "depth"  # the sheet (node 2) is rendered in light mode
+    result = comfy.run(g)
+    assert not result.ok and result.error["node_id"] == "9", result.error
+    assert (
+        "FlashTex LightControlNetApply: mode is 'depth' but the image is RenderLightCondition's 'light' sheet"
+        in result.error["exception_message"]
+    )
+    g["9"]["inputs"]["mode"] = "from the sheet"
+    g["17"]["inputs"]["filename_prefix"] = "flashtex/mode_from_sheet"
+    assert comfy.run(g).ok
+
+
+@pytest.mark.parametrize("name", ["cfg", "t_max", "grad_clip", "control_strength_end"])
+def test_sds_guidance_refuses_nan_and_infinity_naming_the_input(comfy, models, ball, name):
+    for value in HOSTILE:
+        g = split_graph(ball, "flashtex/hostile_guidance", iterations=1)
+        g["18"]["inputs"][name] = value
+        answer, result = queue_json(comfy, g)
+        assert refused_inputs(answer, result, "18") == [name], (value, answer, result)
