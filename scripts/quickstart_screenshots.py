@@ -54,12 +54,14 @@ def main() -> int:
     try:
         cmd = ["node", str(REPO / "tests" / "frontend_upload.js"), "--url", server.url, "--mesh", str(mesh)]
         cmd += ["--workflow", str(REPO / "workflows" / "flashtex_reference_images.json"), "--out", str(work)]
+        cmd += ["--timeout", "3600"]
         if args.fast:
             cmd += ["--set", json.dumps(FAST)]
         run = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, check=False)
         result = json.loads(run.stdout.strip().splitlines()[-1])
-        if "fatal" in result:
-            print(result["fatal"], run.stderr[-2000:], file=sys.stderr)
+        if "fatal" in result or result.get("prompt") is None:
+            why = result.get("fatal", "the prompt did not finish in an hour")
+            print(why, run.stderr[-2000:], file=sys.stderr)
             return 1
         shutil.copy(work / "graph_after.png", REPO / "docs" / "quickstart_graph.png")
         shutil.copy(work / "viewer_after.png", REPO / "docs" / "quickstart_viewer.png")

@@ -5,7 +5,7 @@
 // prints one JSON object on stdout (the screenshots go to --out).
 //
 //   node tests/frontend_upload.js --url URL --workflow FILE.json --mesh FILE --out DIR [--set JSON]
-//        [--drop NAME] [--upload-only]
+//        [--drop NAME] [--upload-only] [--timeout SECONDS (600)]
 //
 // --drop NAME: also drop the mesh on the canvas as a file called NAME (a LoadMesh node is made).
 // --set: {"NodeType": {"widget": value}} applied after loading (smaller sizes for 2 CPU cores).
@@ -17,7 +17,7 @@ const path = require('path');
 const lib = require('./frontend_check.js');
 
 function parseArgs(argv) {
-  const args = { url: null, workflow: null, mesh: null, out: null, set: {} };
+  const args = { url: null, workflow: null, mesh: null, out: null, set: {}, timeoutS: 600 };
   for (let i = 0; i < argv.length; i++) {
     const a = argv[i];
     if (a === '--url') args.url = argv[++i];
@@ -27,6 +27,7 @@ function parseArgs(argv) {
     else if (a === '--set') args.set = JSON.parse(argv[++i]);
     else if (a === '--upload-only') args.uploadOnly = true;
     else if (a === '--drop') args.drop = argv[++i];
+    else if (a === '--timeout') args.timeoutS = Number(argv[++i]);
   }
   return args;
 }
@@ -201,7 +202,7 @@ async function main() {
     const before = new Set(Object.keys(await history(args.url)));
     const t0 = Date.now();
     await page.evaluate(async () => window.app.queuePrompt(0, 1));
-    const done = await waitForIdle(args.url, before, 600000);
+    const done = await waitForIdle(args.url, before, args.timeoutS * 1000);
     result.queue_to_done_s = (Date.now() - t0) / 1000;
     result.prompt = done ? { id: done[0], status: done[1].status } : null;
     result.steps.push('ran');
