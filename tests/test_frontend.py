@@ -220,8 +220,9 @@ def test_upload_button_to_the_glb_in_preview3d(upload_server, tmp_path):
         if os.environ.get("FLASHTEX_REQUIRE_BROWSER"):
             pytest.fail(f"FLASHTEX_REQUIRE_BROWSER is set but {missing} is missing; run scripts/setup.sh")
         pytest.skip(f"no headless browser: {missing} missing")
+    import numpy as np
     import trimesh
-    from PIL import Image, ImageChops
+    from PIL import Image
 
     mesh = tmp_path / f"artist_{tmp_path.name[-6:]}.glb"
     trimesh.creation.icosphere(subdivisions=2).export(mesh)
@@ -246,8 +247,8 @@ def test_upload_button_to_the_glb_in_preview3d(upload_server, tmp_path):
     assert result["prompt"]["status"]["status_str"] == "success", result["prompt"]
     assert not result["page_errors"], result["page_errors"]
     # The viewer: empty before the run, the GLB drawn after it (a part of it changed, not noise).
-    before, after = (Image.open(out / f"viewer_{k}.png").convert("L") for k in ("before", "after"))
-    changed = sum(v > 30 for v in ImageChops.difference(before, after).getdata()) / (
-        before.width * before.height
+    before, after = (
+        np.asarray(Image.open(out / f"viewer_{k}.png").convert("L"), float) for k in ("before", "after")
     )
+    changed = float((np.abs(after - before) > 30).mean())
     assert changed > 0.05, f"Preview3D looks the same after the run ({changed:.1%} of it changed)"

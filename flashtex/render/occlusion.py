@@ -63,7 +63,10 @@ def sphere_directions(
         (torch.Size([64, 3]), True, True)
     """
     check_range("count", count, 1, 1 << 16)
-    k = torch.arange(count, device=device, dtype=torch.promote_types(dtype, torch.float32)) + 0.5
+    # The lattice in float64 (float32 on MPS, which has no float64), then cast: the directions of
+    # every device and dtype agree to the last bit of float32.
+    work = torch.float32 if torch.device(device).type == "mps" else torch.float64
+    k = torch.arange(count, device=device, dtype=work) + 0.5
     y = 1.0 - 2.0 * k / count
     r = torch.sqrt((1.0 - y * y).clamp(min=0.0))
     phi = math.pi * (3.0 - math.sqrt(5.0)) * k
