@@ -25,6 +25,16 @@ sys.path[:0] = [str(REPO), str(REPO / "tests")]
 from comfy_server import ComfyServer  # noqa: E402
 
 MODEL_FREE = ("flashtex_reference_images", "flashtex_relight_preview")
+# ComfyUI writes "12.34 seconds" under a minute and "HH:MM:SS" above.
+EXECUTED = re.compile(r"Prompt executed in ([0-9.]+ seconds|[0-9]+:[0-9]{2}:[0-9]{2})")
+
+
+def seconds(text: str) -> float:
+    """ComfyUI's duration text in seconds: "12.34 seconds" or "00:18:47"."""
+    if text.endswith("seconds"):
+        return float(text.split()[0])
+    h, m, s = (int(x) for x in text.split(":"))
+    return 3600.0 * h + 60.0 * m + s
 
 
 def run_once(name: str) -> float:
@@ -36,9 +46,9 @@ def run_once(name: str) -> float:
         if not result.ok:
             raise RuntimeError(f"{name}: {result.error_text()[:2000]}")
         for _ in range(20):  # the log line follows the history entry
-            found = re.findall(r"Prompt executed in ([0-9.]+) seconds", server.log_tail(400))
+            found = EXECUTED.findall(server.log_tail(400))
             if found:
-                return float(found[-1])
+                return seconds(found[-1])
             time.sleep(0.5)
         raise RuntimeError(f"{name}: no 'Prompt executed in' line in the server log")
     finally:

@@ -97,10 +97,10 @@ class LoadMesh(io.ComfyNode):
     def execute(
         cls, mesh_file: str, up_axis: str, max_faces: int, crease_angle_deg: float = 30.0
     ) -> io.NodeOutput:
-        if mesh_file in BUILT_IN:
-            mesh = BUILT_IN[mesh_file]()
-            return io.NodeOutput(mesh, mesh.num_faces, mesh.v_uv is not None)
         with node_errors(NAME):
+            if mesh_file in BUILT_IN:
+                mesh = BUILT_IN[mesh_file]()
+                return io.NodeOutput(mesh, mesh.num_faces, mesh.v_uv is not None)
             path = resolve_inside(folder_paths.get_input_directory(), mesh_file)
             faces = count_faces(path)
             if faces is not None and faces <= max_faces:  # over the limit: load_mesh says so

@@ -275,8 +275,12 @@ Highlights should move over a still texture: if shading stays put, light is bake
 
 **Time on a CPU:** {relight_cpu}."""
 
-# Measured with scripts/time_workflows.py on this project's 2-core CPU machine (see docs/benchmarks.md).
-CPU_TIMES = {"ref_cpu": "MEASURE", "relight_cpu": "MEASURE"}
+# Measured with bench/bench_workflows.py on this project's 2-core CPU machine (docs/benchmarks.md).
+CPU_TIMES = {
+    "ref_cpu": "19 min (1127 s, one run at the shipped defaults: 400 iterations at 4 x 512^2 with occlusion, "
+    "a 2048^2 bake and a 24-frame turntable)",
+    "relight_cpu": "4 s (one run: the built-in textured vase, 24 frames at 512^2)",
+}
 
 
 def text_note(template: str, *models: str) -> str:
