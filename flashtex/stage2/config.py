@@ -7,7 +7,11 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class OptimizeConfig:
-    """Settings of the loop; defaults are the paper's / the official code's (docs/design.md)."""
+    """Settings of a run: the loop's own (iterations, lr, resolution, seed, backend, the shared
+    draw's reg_points / reg_offset) and the terms' (weights, jitters, occlusion), which
+    :func:`~flashtex.stage2.train.train_texture` hands each term (``ReconstructionTerm.from_config``):
+    no term reads them from the step. Defaults are the paper's / the official code's
+    (docs/design.md)."""
 
     iterations: int = 400
     lr: float = 0.01

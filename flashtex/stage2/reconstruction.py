@@ -22,7 +22,10 @@ from ..render.cameras import Cameras, orbit_tensors, turned_by_pixels
 from ..render.gbuffer import Surface, surface
 from ..render.occlusion import ViewOcclusion
 from ..render.shading import perturb_normal, shade
+from .config import OptimizeConfig
 from .context import StepContext
+
+_D = OptimizeConfig()  # the defaults
 
 _log = logging.getLogger("flashtex")
 
@@ -82,28 +85,61 @@ def masked_ssim_loss(a: torch.Tensor, b: torch.Tensor, mask: torch.Tensor, windo
 
 
 class ReconstructionTerm:
-    """lambda_recon * (L2 + ssim_weight * (1 - SSIM)) between renders and reference views.
+    """weight * (L2 + ssim_weight * (1 - SSIM)) between renders and reference views.
 
     Args:
         references: (N, H, W, 3) display-sRGB reference views in [0, 1], one per camera, on any
             device; resized to the render resolution and moved to the mesh's device on first use.
         cameras: the N cameras the references were made from.
         light: the light they were made under, on the mesh's device.
+        weight, ssim_weight: the term's weight (the paper's lambda_recon) and SSIM's share.
+        jitter_deg, pixel_jitter: how far each step moves the cameras (:func:`jittered`).
+        occlusion: shadow the renders by the mesh itself (:meth:`occlusion`), as a path tracer's
+            or a camera's references are.
 
-    With ``config.occlusion`` the renders are shadowed by the mesh itself (:meth:`occlusion`),
-    as a path tracer's or a camera's references are.
+    The defaults are :class:`~flashtex.stage2.config.OptimizeConfig`'s (:meth:`from_config`).
     """
 
     name = "recon"
     kind = "recon"
 
-    def __init__(self, references: torch.Tensor, cameras: Cameras, light) -> None:
+    @classmethod
+    def from_config(cls, references: torch.Tensor, cameras: Cameras, light, config: OptimizeConfig):
+        """The term with the settings a run's config gives it."""
+        return cls(
+            references,
+            cameras,
+            light,
+            weight=config.lambda_recon,
+            ssim_weight=config.ssim_weight,
+            jitter_deg=config.jitter_deg,
+            pixel_jitter=config.pixel_jitter,
+            occlusion=config.occlusion,
+        )
+
+    def __init__(
+        self,
+        references: torch.Tensor,
+        cameras: Cameras,
+        light,
+        weight: float = _D.lambda_recon,
+        ssim_weight: float = _D.ssim_weight,
+        jitter_deg: float = _D.jitter_deg,
+        pixel_jitter: float = _D.pixel_jitter,
+        occlusion: bool = _D.occlusion,
+    ) -> None:
         check_shape("references", references, ("N", "H", "W", 3))
         if references.shape[0] != len(cameras):
             raise ValueError(
                 f"got {references.shape[0]} reference views for {len(cameras)} cameras; they must match "
                 "(split a 2x2 sheet into 4 views with flashtex.render.sheet.split_grid)"
             )
+        self.weight, self.ssim_weight = float(weight), float(ssim_weight)
+        self.jitter_deg, self.pixel_jitter, self.use_occlusion = (
+            float(jitter_deg),
+            float(pixel_jitter),
+            occlusion,
+        )
         self.references = references.float().clamp(0, 1)
         self.cameras = cameras.to("cpu")
         self.light = light
@@ -143,11 +179,11 @@ class ReconstructionTerm:
 
     def __call__(self, ctx: StepContext) -> torch.Tensor:
         cfg = ctx.config
-        cams = jittered(self.cameras, cfg.jitter_deg, ctx.generator, cfg.pixel_jitter, cfg.resolution)
+        cams = jittered(self.cameras, self.jitter_deg, ctx.generator, self.pixel_jitter, cfg.resolution)
         with torch.no_grad():
             surf = surface(ctx.mesh, cams, cfg.resolution, cfg.resolution, cfg.backend)
         light = self.light
-        if cfg.occlusion:
+        if self.use_occlusion:
             light = self.occlusion(ctx).light_for(surf.points, surf.mask)
         rgb, _ = render_field(ctx.field, surf, light)
         image = rgb.new_zeros(*surf.mask.shape, 3)
@@ -155,7 +191,7 @@ class ReconstructionTerm:
         target = self.target(cfg.resolution, image.device)
         l2 = ((image - target) ** 2)[surf.mask].mean()
         loss = l2
-        if cfg.ssim_weight > 0:
-            loss = loss + cfg.ssim_weight * masked_ssim_loss(image, target, surf.mask)
+        if self.ssim_weight > 0:
+            loss = loss + self.ssim_weight * masked_ssim_loss(image, target, surf.mask)
         self.last_render = image.detach()
-        return cfg.lambda_recon * loss
+        return self.weight * loss

@@ -83,7 +83,10 @@ def train_texture(
     cameras = cameras if cameras is not None else canonical_cameras()
     light = (light if light is not None else default_light()).to(device)
     rm = mesh.to(device) if isinstance(mesh, RenderMesh) else RenderMesh.from_mesh(mesh, device)
-    terms: list = [ReconstructionTerm(references.to(device), cameras, light), AlbedoSmoothnessTerm(rm)]
+    terms: list = [
+        ReconstructionTerm.from_config(references.to(device), cameras, light, config),
+        AlbedoSmoothnessTerm(rm, config.lambda_reg),
+    ]
     terms += prior_terms(
         rm, config.lambda_metallic_binary, config.lambda_roughness_smooth, config.lambda_bump
     )

@@ -73,7 +73,7 @@ def stage2_step(scene, kind: str, field: HashGridField) -> torch.Tensor:
     config = OptimizeConfig(resolution=RES, occlusion=kind == "recon, occluded")
     ctx = StepContext(60, field, rm, config, torch.Generator().manual_seed(1))
     if kind.startswith("recon"):
-        terms = [ReconstructionTerm(refs, cams, light), AlbedoSmoothnessTerm(rm)]
+        terms = [ReconstructionTerm.from_config(refs, cams, light, config), AlbedoSmoothnessTerm(rm)]
     else:
         terms = [SDSTerm(PoolGuidance(), light, SDSConfig(batch_size=2, canonical_every=0))]
     sum(t(ctx) for t in terms).backward()

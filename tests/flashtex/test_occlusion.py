@@ -188,11 +188,13 @@ def test_the_reconstruction_explains_shadowed_references_only_with_occlusion(blo
         indirect = srgb_to_linear_torch(linear_to_display(rgb)).mean(0)
     refs = torch.zeros(*m.shape, 3)
     refs[m] = linear_to_display(rgb)
-    term = ReconstructionTerm(refs, cams, light)
     loss = {}
     for on in (False, True):
+        term = ReconstructionTerm(
+            refs, cams, light, jitter_deg=0.0, pixel_jitter=0.0, ssim_weight=0.0, occlusion=on
+        )
         field = Uniform(0.6)
-        cfg = OptimizeConfig(resolution=res, jitter_deg=0.0, pixel_jitter=0.0, ssim_weight=0.0, occlusion=on)
+        cfg = OptimizeConfig(resolution=res)
         value = term(StepContext(0, field, rm, cfg, torch.Generator().manual_seed(0)))
         value.backward()
         assert field.albedo.grad is not None and math.isfinite(float(field.albedo.grad))

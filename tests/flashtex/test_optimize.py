@@ -124,11 +124,10 @@ def test_pixel_jitter_fits_whole_pixels_not_their_centres():
     gt, mask = area_render(truth, held)
     psnr = {}
     for pixel_jitter in (0.0, 1.0):
-        cfg = OptimizeConfig(iterations=60, resolution=res, jitter_deg=0.0, pixel_jitter=pixel_jitter)
+        cfg = OptimizeConfig(iterations=60, resolution=res)
         field = HashGridField(HashGridConfig(levels=8, log2_table_size=14, seed=0))
-        result = optimize_field(
-            field, rm, [ReconstructionTerm(refs, cams, light), AlbedoSmoothnessTerm(rm)], cfg
-        )
+        recon = ReconstructionTerm(refs, cams, light, jitter_deg=0.0, pixel_jitter=pixel_jitter)
+        result = optimize_field(field, rm, [recon, AlbedoSmoothnessTerm(rm)], cfg)
         out, _ = area_render(result.field, held)
         psnr[pixel_jitter] = -10 * np.log10(((out - gt) ** 2)[mask].mean().item())
     assert psnr[1.0] > psnr[0.0] + 0.8, psnr  # measured: 22.8 against 20.9 dB

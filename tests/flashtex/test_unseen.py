@@ -107,8 +107,11 @@ def test_fill_paints_the_hidden_wall_like_its_seen_surround(screen):
     error = {}
     for weight in (0.0, 10.0):
         field = HashGridField(HashGridConfig(levels=8, log2_table_size=14, seed=0))
-        terms = [ReconstructionTerm(refs, cams, light), UnseenFillTerm(cams, weight, pool=8192)]
-        cfg = OptimizeConfig(iterations=80, resolution=64, jitter_deg=0.0)
+        terms = [
+            ReconstructionTerm(refs, cams, light, jitter_deg=0.0),
+            UnseenFillTerm(cams, weight, pool=8192),
+        ]
+        cfg = OptimizeConfig(iterations=80, resolution=64)
         result = optimize_field(field, mesh, terms, cfg)
         with torch.no_grad():
             albedo = result.field(probe)["albedo"]
