@@ -209,12 +209,10 @@ async function widgetLayouts(page, types) {
   }, types);
 }
 
-async function main() {
-  const args = parseArgs(process.argv.slice(2));
-  const t0 = Date.now();
-  const userDir = fs.mkdtempSync(path.join(os.tmpdir(), 'flashtex-chromium-'));
-  const result = { url: args.url, chromium: CHROMIUM, baseline: {}, negative_control: null, workflows: [] };
-  const context = await chromium.launchPersistentContext(userDir, {
+// Debian's Chromium, headless, kept off the network: without the background-networking flags it
+// keeps trying hosts this machine cannot reach.
+async function launch(userDir) {
+  return chromium.launchPersistentContext(userDir, {
     executablePath: CHROMIUM,
     headless: true,
     viewport: { width: 1600, height: 1000 },
@@ -223,6 +221,14 @@ async function main() {
       '--disable-component-update', '--disable-sync', '--disable-default-apps', '--no-default-browser-check'
     ]
   });
+}
+
+async function main() {
+  const args = parseArgs(process.argv.slice(2));
+  const t0 = Date.now();
+  const userDir = fs.mkdtempSync(path.join(os.tmpdir(), 'flashtex-chromium-'));
+  const result = { url: args.url, chromium: CHROMIUM, baseline: {}, negative_control: null, workflows: [] };
+  const context = await launch(userDir);
   try {
     // Only the server under test: anything else (CDNs, telemetry) is answered locally.
     const origin = new URL(args.url).origin;
@@ -324,7 +330,7 @@ async function main() {
   process.stdout.write(JSON.stringify(result) + '\n');
 }
 
-module.exports = { CHROMIUM, chromium, openDialogs, closeDialogs, toasts, clearToasts, expectTemplateBrowser };
+module.exports = { launch, openDialogs, closeDialogs, toasts, clearToasts, expectTemplateBrowser };
 
 if (require.main === module) {
   main().catch((e) => {

@@ -97,13 +97,7 @@ async function main() {
   fs.mkdirSync(args.out, { recursive: true });
   const result = { steps: [] };
   const userDir = fs.mkdtempSync(path.join(os.tmpdir(), 'flashtex-chromium-'));
-  const context = await lib.chromium.launchPersistentContext(userDir, {
-    executablePath: lib.CHROMIUM,
-    headless: true,
-    viewport: { width: 1600, height: 1000 },
-    args: ['--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run', '--disable-background-networking',
-      '--disable-component-update', '--disable-sync', '--disable-default-apps', '--no-default-browser-check']
-  });
+  const context = await lib.launch(userDir);
   const origin = new URL(args.url).origin;
   await context.route('**/*', (route) => {
     const u = route.request().url();

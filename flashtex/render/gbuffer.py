@@ -21,6 +21,7 @@ import torch
 import torch.nn.functional as F
 
 from ..core.checks import check_same_device, check_shape
+from ..core.color import linear_to_display
 from ..core.devices import concrete
 from ..mesh.normals import mesh_normals
 from ..mesh.tangents import vertex_tangents
@@ -205,8 +206,6 @@ def render_views(mesh: RenderMesh, field: Callable, cameras: Cameras, light, res
     """(N, R, R, 3) display-sRGB renders of ``field`` on ``mesh`` at the N ``cameras`` under
     ``light``, black background, no gradient: reference views of a known material (the demo's and
     the benchmarks' stand-ins for stage-1 images, and FlashTex RenderViews')."""
-    from ..core.color import linear_to_display
-
     with torch.no_grad():
         surf = surface(mesh, cameras, resolution, resolution)
         return linear_to_display(shade_surface(surf, material_from_field(field, surf), light))
