@@ -40,7 +40,7 @@ import torch
 import torch.nn.functional as F
 
 from ..core.checks import check_range, check_same_device, check_shape
-from ..light.ggx import ggx_alpha, ggx_d
+from ..light.ggx import ggx_alpha
 from .cameras import Cameras, look_at
 from .gbuffer import RenderMesh, Surface, surface
 from .raster import available_backends, rasterize
@@ -206,21 +206,22 @@ def occlusion_factors(
     indirect = sky.new_zeros(3) if indirect is None else indirect.to(sky)
     levels = torch.tensor(SPECULAR_LEVELS, dtype=d.dtype, device=d.device)
     alphas = (ggx_alpha(levels) ** 2 + spacing**2).sqrt()  # (L,)
+    a2 = (alphas * alphas)[None, :, None]  # (1, L, 1)
     diffuse, specular = [], []
     for start in range(0, points.shape[0], chunk):
         p, n, v = (x[start : start + chunk] for x in (points, normals, view_dirs))
         vis = shadows.visibility(p, n)  # (P, D)
         cos = (n @ d.T).clamp(min=0.0)
         r = F.normalize(2.0 * (n * v).sum(-1, keepdim=True) * n - v, dim=-1)
-        h = F.normalize(r[:, None, :] + d[None], dim=-1)  # (P, D, 3)
-        r_h = (h * r[:, None, :]).sum(-1).clamp(0.0, 1.0)
-        r_d = (r @ d.T).clamp(min=0.0) * (cos > 0)
-        lobes = ggx_d(r_h[:, None], alphas[None, :, None]) * r_d[:, None]  # (P, L, D)
+        r_d = r @ d.T  # (P, D)
+        # (r.h)^2 of the half vector h of r and d is (1 + r.d) / 2: GGX's D without forming h.
+        r_h2 = ((1.0 + r_d) * 0.5).clamp(0.0, 1.0)[:, None]
+        lobes = a2 / (math.pi * (r_h2 * (a2 - 1.0) + 1.0) ** 2)  # (P, L, D)
+        lobes = lobes * (r_d.clamp(min=0.0) * (cos > 0))[:, None]
         weights = torch.cat([cos[:, None], lobes], 1)  # (P, 1 + L, D)
-        shadowed = (
-            weights @ (vis[..., None] * sky)
-            + (weights * (1.0 - vis[:, None])).sum(-1, keepdim=True) * indirect
-        )
+        # One product gives both sums: the sky seen through the gaps and how much is blocked.
+        seen = weights @ torch.cat([vis[..., None] * sky, (1.0 - vis)[..., None]], -1)  # (P, 1 + L, 4)
+        shadowed = seen[..., :3] + seen[..., 3:] * indirect
         open_sky = weights @ sky
         ratio = torch.where(open_sky > 1e-12, shadowed / open_sky.clamp(min=1e-12), torch.ones_like(open_sky))
         diffuse.append(ratio[:, 0])
@@ -312,22 +313,30 @@ class ViewOcclusion:
             maps[m] = torch.cat([kd, ks.flatten(1)], 1)
         self.maps = maps  # (N, H, W, 3 + 3 L)
 
-    def light_for(self, points: torch.Tensor, mask: torch.Tensor) -> OccludedLight:
+    def light_for(
+        self, points: torch.Tensor, mask: torch.Tensor, views: torch.Tensor | None = None
+    ) -> OccludedLight:
         """The :class:`OccludedLight` for the covered pixels of a surface of the same N views.
 
         Args:
-            points: (N, H, W, 3) the surface's world points; mask: (N, H, W) bool, its coverage.
+            points: (B, H, W, 3) the surface's world points; mask: (B, H, W) bool, its coverage.
+            views: (B,) int64 which of the N views each image was cut from (tiles of the views,
+                any size); default: the images are the N views, in order.
 
         Returns:
             The light with ratios for the ``mask`` pixels, in ``points[mask]`` order.
         """
-        n, h, w = mask.shape
-        check_shape("points", points, (len(self.cameras), h, w, 3))
+        b, h, w = mask.shape
+        if views is None:
+            check_shape("points", points, (len(self.cameras), h, w, 3))
+            views = torch.arange(b, device=points.device)
+        check_shape("points", points, (b, h, w, 3))
+        check_shape("views", views, (b,))
         s = self.size
-        xy, _ = self.cameras.project(points.reshape(n, -1, 3), s, s)  # (N, H W, 2)
-        col = xy[..., 0].floor().long().clamp(0, s - 1)
-        row = xy[..., 1].floor().long().clamp(0, s - 1)
-        flat = self.maps.reshape(n, s * s, -1)
-        picked = torch.gather(flat, 1, (row * s + col)[..., None].expand(-1, -1, flat.shape[-1]))
-        f = picked.reshape(n, h, w, -1)[mask]
+        of_point = views[:, None, None].expand(b, h, w)[mask]  # (M,) the view of each covered pixel
+        xy, _ = self.cameras[of_point].project(points[mask][:, None, :], s, s)  # (M, 1, 2)
+        col = xy[:, 0, 0].floor().long().clamp(0, s - 1)
+        row = xy[:, 0, 1].floor().long().clamp(0, s - 1)
+        flat = self.maps.reshape(-1, self.maps.shape[-1])
+        f = flat[(of_point * s + row) * s + col]  # (M, 3 + 3 L)
         return OccludedLight(self.light, f[:, :3], f[:, 3:].reshape(f.shape[0], -1, 3))
