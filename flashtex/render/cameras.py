@@ -21,6 +21,7 @@ from dataclasses import dataclass, fields
 
 import torch
 
+from ..core import draws
 from ..core.checks import check_shape
 from ..core.devices import concrete
 
@@ -156,6 +157,30 @@ def turned_by_pixels(cameras: Cameras, shift_px: torch.Tensor, height: int) -> C
     return Cameras(
         cameras.eye, turn @ cameras.world_to_cam, cameras.fov_deg, cameras.azimuth_deg, cameras.elevation_deg
     )
+
+
+def jittered(
+    cameras: Cameras,
+    jitter_deg: float,
+    generator: torch.Generator,
+    pixel_jitter: float = 0.0,
+    height: int = 512,
+) -> Cameras:
+    """The same cameras with azimuth and elevation moved by N(0, jitter_deg) each, then turned so
+    that the image moves by U(-pixel_jitter / 2, pixel_jitter / 2) pixels of an image ``height``
+    tall along x and y; drawn from the CPU ``generator``, made on the CPU (a few numbers: the
+    renderer moves them)."""
+    cameras = cameras.to("cpu")
+    if jitter_deg > 0:
+        noise = draws.normal((len(cameras), 2), generator) * jitter_deg
+        dist = cameras.eye.norm(dim=-1)
+        cameras = orbit_tensors(
+            cameras.azimuth_deg + noise[:, 0], cameras.elevation_deg + noise[:, 1], dist, cameras.fov_deg
+        )
+    if pixel_jitter > 0:
+        shift = (draws.rand((len(cameras), 2), generator) - 0.5) * pixel_jitter
+        cameras = turned_by_pixels(cameras, shift, height)
+    return cameras
 
 
 def look_at(

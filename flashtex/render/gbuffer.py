@@ -138,10 +138,16 @@ def surface(mesh: RenderMesh, cameras: Cameras, height: int, width: int, backend
     """
     cameras = cameras.to(mesh.device)
     vis = rasterize(mesh.v_pos, mesh.t_pos_idx, cameras, height, width, backend=backend, validate=False)
+    return surface_from_visibility(mesh, vis, cameras.eye)
+
+
+def surface_from_visibility(mesh: RenderMesh, vis: Visibility, eye: torch.Tensor) -> Surface:
+    """The :class:`Surface` of a rasterised batch: ``vis`` (B, H, W) of any B images (views, or
+    tiles cut from views), each seen from the camera centre ``eye`` (B, 3), on the mesh's device."""
     mask = vis.mask()
     points = interpolate(mesh.v_pos, mesh.t_pos_idx, vis)
     normals = F.normalize(interpolate(mesh.v_nrm, mesh.t_pos_idx, vis), dim=-1, eps=1e-12)
-    view = F.normalize(cameras.eye[:, None, None, :] - points, dim=-1, eps=1e-12)
+    view = F.normalize(eye[:, None, None, :] - points, dim=-1, eps=1e-12)
     # Two-sided shading: open meshes show their inside, which must not render black.
     facing = (normals * view).sum(-1, keepdim=True) < 0
     normals = torch.where(facing, -normals, normals)
