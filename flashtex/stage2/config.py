@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import torch
+
 
 @dataclass(frozen=True)
 class OptimizeConfig:
@@ -38,6 +40,10 @@ class OptimizeConfig:
     # path tracer or photos, whose shadows would otherwise be painted into the albedo. Off by
     # default: LightControlNet's images follow its conditioning, which has none.
     occlusion: bool = False
+    # The share of the reference views' pixels a reconstruction step shades, in random tiles
+    # (flashtex.stage2.pixel_tiles): 1 shades every pixel. Below 1 a step costs about that share,
+    # which is what makes a CPU run fast; on a GPU every pixel costs little (auto_pixel_fraction).
+    pixel_fraction: float = 1.0
     reg_offset: float = 0.01
     reg_points: int = 16384
     seed: int = 0
@@ -52,5 +58,14 @@ class OptimizeConfig:
             raise ValueError(f"lr must be > 0. Got {self.lr}")
         if not self.lambda_fill >= 0:
             raise ValueError(f"lambda_fill must be >= 0. Got {self.lambda_fill}")
+        if not 0 < self.pixel_fraction <= 1:
+            raise ValueError(f"pixel_fraction must be in (0, 1]. Got {self.pixel_fraction}")
         if not 0 <= self.pixel_jitter <= 4:
             raise ValueError(f"pixel_jitter must be in [0, 4] pixels. Got {self.pixel_jitter}")
+
+
+def auto_pixel_fraction(device: torch.device | str) -> float:
+    """The share of the reference views' pixels a step shades on ``device`` by default: a quarter
+    on the CPU, where a step's cost is its pixels (bench/bench_cpu_speed.py); every pixel on a GPU,
+    where they cost little and the full images keep the GPU path as it was measured."""
+    return 0.25 if torch.device(device).type == "cpu" else 1.0

@@ -14,16 +14,16 @@ from collections.abc import Callable
 import torch
 import torch.nn.functional as F
 
-from ..core import draws
 from ..core.checks import check_shape
 from ..core.color import linear_to_display, srgb_to_linear_torch
 from ..core.devices import concrete
-from ..render.cameras import Cameras, orbit_tensors, turned_by_pixels
+from ..render.cameras import Cameras, jittered
 from ..render.gbuffer import Surface, surface
 from ..render.occlusion import ViewOcclusion
 from ..render.shading import perturb_normal, shade
 from .config import OptimizeConfig
 from .context import StepContext
+from .pixel_tiles import PixelTiles
 
 _D = OptimizeConfig()  # the defaults
 
@@ -50,30 +50,6 @@ def render_field(
     return rgb, material
 
 
-def jittered(
-    cameras: Cameras,
-    jitter_deg: float,
-    generator: torch.Generator,
-    pixel_jitter: float = 0.0,
-    height: int = 512,
-) -> Cameras:
-    """The same cameras with azimuth and elevation moved by N(0, jitter_deg) each, then turned so
-    that the image moves by U(-pixel_jitter / 2, pixel_jitter / 2) pixels of an image ``height``
-    tall along x and y; drawn from the CPU ``generator``, made on the CPU (a few numbers: the
-    renderer moves them)."""
-    cameras = cameras.to("cpu")
-    if jitter_deg > 0:
-        noise = draws.normal((len(cameras), 2), generator) * jitter_deg
-        dist = cameras.eye.norm(dim=-1)
-        cameras = orbit_tensors(
-            cameras.azimuth_deg + noise[:, 0], cameras.elevation_deg + noise[:, 1], dist, cameras.fov_deg
-        )
-    if pixel_jitter > 0:
-        shift = (draws.rand((len(cameras), 2), generator) - 0.5) * pixel_jitter
-        cameras = turned_by_pixels(cameras, shift, height)
-    return cameras
-
-
 def masked_ssim_loss(a: torch.Tensor, b: torch.Tensor, mask: torch.Tensor, window: int = 11) -> torch.Tensor:
     """1 - SSIM of (N, H, W, 3) images over the pixels in ``mask`` (N, H, W); background zeroed."""
     import kornia
@@ -96,6 +72,8 @@ class ReconstructionTerm:
         jitter_deg, pixel_jitter: how far each step moves the cameras (:func:`jittered`).
         occlusion: shadow the renders by the mesh itself (:meth:`occlusion`), as a path tracer's
             or a camera's references are.
+        pixel_fraction: the share of the views' pixels a step shades, in (0, 1]: below 1, random
+            tiles (:class:`~flashtex.stage2.pixel_tiles.PixelTiles`); 1, every pixel.
 
     The defaults are :class:`~flashtex.stage2.config.OptimizeConfig`'s (:meth:`from_config`).
     """
@@ -115,6 +93,7 @@ class ReconstructionTerm:
             jitter_deg=config.jitter_deg,
             pixel_jitter=config.pixel_jitter,
             occlusion=config.occlusion,
+            pixel_fraction=config.pixel_fraction,
         )
 
     def __init__(
@@ -127,6 +106,7 @@ class ReconstructionTerm:
         jitter_deg: float = _D.jitter_deg,
         pixel_jitter: float = _D.pixel_jitter,
         occlusion: bool = _D.occlusion,
+        pixel_fraction: float = _D.pixel_fraction,
     ) -> None:
         check_shape("references", references, ("N", "H", "W", 3))
         if references.shape[0] != len(cameras):
@@ -145,6 +125,8 @@ class ReconstructionTerm:
         self.light = light
         self._resized: dict[tuple[int, torch.device], torch.Tensor] = {}
         self._occlusion: dict[tuple[int, torch.device], ViewOcclusion] = {}
+        self.pixel_fraction = float(pixel_fraction)
+        self._tiles: dict[tuple[int, torch.device], tuple[PixelTiles, torch.Tensor, torch.Tensor]] = {}
         self.last_render: torch.Tensor | None = None
 
     def target(self, res: int, device: torch.device | str = "cpu") -> torch.Tensor:
@@ -177,7 +159,24 @@ class ReconstructionTerm:
             _log.info("shadows at %d reference views measured in %.1f s", len(cams), time.perf_counter() - t0)
         return self._occlusion[key]
 
+    def tiles(self, ctx: StepContext) -> tuple[PixelTiles, torch.Tensor, torch.Tensor]:
+        """The pixel sampler of this resolution and device, and the (N H W + 1, 3) flat target
+        and preview canvas it cuts tiles from (their last row: what lies outside the windows)."""
+        cfg = ctx.config
+        key = (cfg.resolution, ctx.mesh.device)
+        if key not in self._tiles:
+            sampler = PixelTiles(
+                ctx.mesh, self.cameras, cfg.resolution, self.pixel_fraction, self.jitter_deg,
+                self.pixel_jitter, cfg.backend,
+            )  # fmt: skip
+            target = self.target(cfg.resolution, ctx.mesh.device).reshape(-1, 3)
+            target = torch.cat([target, target.new_zeros(1, 3)])
+            self._tiles[key] = (sampler, target, torch.zeros_like(target))
+        return self._tiles[key]
+
     def __call__(self, ctx: StepContext) -> torch.Tensor:
+        if self.pixel_fraction < 1.0:
+            return self._tiled(ctx)
         cfg = ctx.config
         cams = jittered(self.cameras, self.jitter_deg, ctx.generator, self.pixel_jitter, cfg.resolution)
         with torch.no_grad():
@@ -185,13 +184,35 @@ class ReconstructionTerm:
         light = self.light
         if self.use_occlusion:
             light = self.occlusion(ctx).light_for(surf.points, surf.mask)
+        image = self._render(ctx, surf, light)
+        self.last_render = image.detach()
+        return self._loss(image, self.target(cfg.resolution, image.device), surf.mask)
+
+    def _tiled(self, ctx: StepContext) -> torch.Tensor:
+        """The loss on this step's random tiles; the preview is a canvas the tiles are painted on."""
+        sampler, target, canvas = self.tiles(ctx)
+        batch = sampler.draw(ctx.generator)
+        light = self.light
+        if self.use_occlusion:
+            light = self.occlusion(ctx).light_for(batch.surf.points, batch.surf.mask, batch.views)
+        image = self._render(ctx, batch.surf, light)
+        with torch.no_grad():
+            batch.put(canvas, image)
+        n, r = len(self.cameras), ctx.config.resolution
+        self.last_render = canvas[:-1].reshape(n, r, r, 3)
+        return self._loss(image, batch.gather(target), batch.surf.mask)
+
+    def _render(self, ctx: StepContext, surf: Surface, light) -> torch.Tensor:
+        """(B, H, W, 3) display-sRGB render of the field on ``surf``, black where nothing is."""
         rgb, _ = render_field(ctx.field, surf, light)
         image = rgb.new_zeros(*surf.mask.shape, 3)
-        image = image.masked_scatter(surf.mask[..., None].expand_as(image), linear_to_display(rgb))
-        target = self.target(cfg.resolution, image.device)
-        l2 = ((image - target) ** 2)[surf.mask].mean()
+        return image.masked_scatter(surf.mask[..., None].expand_as(image), linear_to_display(rgb))
+
+    def _loss(self, image: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """weight * (L2 + ssim_weight * (1 - SSIM)) over the ``mask`` pixels; 0 when there are none."""
+        m = mask[..., None].to(image.dtype)
+        l2 = (((image - target) ** 2) * m).sum() / (3.0 * m.sum()).clamp(min=1.0)
         loss = l2
         if self.ssim_weight > 0:
-            loss = loss + self.ssim_weight * masked_ssim_loss(image, target, surf.mask)
-        self.last_render = image.detach()
+            loss = loss + self.ssim_weight * masked_ssim_loss(image, target, mask)
         return self.weight * loss

@@ -70,7 +70,11 @@ def stage2_step(scene, kind: str, field: HashGridField) -> torch.Tensor:
     """The gradient of one step's loss (reconstruction + regulariser, or SDS) on ``field``."""
     mesh, rm, light, cams, refs = scene
     field.zero_grad(set_to_none=True)
-    config = OptimizeConfig(resolution=RES, occlusion=kind == "recon, occluded")
+    tiled = "tiled" in kind  # random tiles: at cached sub-pixel shifts, or rasterised each step
+    config = OptimizeConfig(
+        resolution=RES, occlusion="occluded" in kind, pixel_fraction=0.25 if tiled else 1.0,
+        jitter_deg=1.0 if "orbit" in kind else 0.0 if tiled else OptimizeConfig.jitter_deg,
+    )  # fmt: skip
     ctx = StepContext(60, field, rm, config, torch.Generator().manual_seed(1))
     if kind.startswith("recon"):
         terms = [ReconstructionTerm.from_config(refs, cams, light, config), AlbedoSmoothnessTerm(rm)]
@@ -93,6 +97,8 @@ WORK = {
     "reconstruction step": lambda s, f: stage2_step(s, "recon", f),
     # Occlusion builds its shadow maps and sphere directions on the first step.
     "occluded reconstruction step": lambda s, f: stage2_step(s, "recon, occluded", f),
+    "tiled occluded reconstruction step": lambda s, f: stage2_step(s, "recon, tiled, occluded", f),
+    "tiled reconstruction step with orbit jitter": lambda s, f: stage2_step(s, "recon, tiled, orbit", f),
     "SDS step": lambda s, f: stage2_step(s, "sds", f),
     "bake": lambda s, f: bake(s),
     "light-condition render": lambda s, f: condition_render(s),
@@ -162,13 +168,14 @@ class HostSyncs(TorchFunctionMode):
         return f"{path}:{frame.f_code.co_name}"
 
 
-def syncs_of_a_run(scene, device: torch.device, iterations: int) -> Counter:
+def syncs_of_a_run(scene, device: torch.device, iterations: int, pixel_fraction: float = 1.0) -> Counter:
     mesh, rm, light, cams, refs = scene
     rm, light = rm.to(device), light.to(device)
     counter = HostSyncs(device)
+    config = OptimizeConfig(iterations=iterations, resolution=RES, pixel_fraction=pixel_fraction)
     with counter:
         train_texture(
-            rm, small_field(), refs, cams, light, OptimizeConfig(iterations=iterations, resolution=RES),
+            rm, small_field(), refs, cams, light, config,
             warmup=2, guidance=PoolGuidance(), sds=SDSConfig(batch_size=4), device=device,
             on_step=lambda step, total, preview: None,
         )  # fmt: skip
@@ -183,17 +190,24 @@ PER_STEP_BUDGET = 2 * 4 + 0.1
 # Once a run, the unseen fill's pairing (flashtex.stage2.fill.unseen_pairs): a render at the 4 views
 # (2 x 4), its sampler's weights and a few counts.
 FILL_SETUP = 2 * 4 + 4
+# Once a run, random tiles (flashtex.stage2.pixel_tiles): the windows (a render at the 4 views and
+# 4 bounds each) and each view's visibility at up to 16 sub-pixel shifts, rasterised when first
+# drawn (2 reads a view).
+TILES_SETUP = 2 * 4 + 4 * 4 + 2 * 4 * 16
 
 
-def test_host_reads_per_step_stay_within_the_budget(scene, device):
-    short, long = syncs_of_a_run(scene, device, 10), syncs_of_a_run(scene, device, 20)
+@pytest.mark.parametrize("pixel_fraction", [1.0, 0.25], ids=["every pixel", "random tiles"])
+def test_host_reads_per_step_stay_within_the_budget(scene, device, pixel_fraction):
+    short = syncs_of_a_run(scene, device, 10, pixel_fraction)
+    long = syncs_of_a_run(scene, device, 20, pixel_fraction)
     per_step = {site: (long[site] - short[site]) / 10 for site in long | short}
     per_step = {site: n for site, n in per_step.items() if n}
     assert set(per_step) <= PER_STEP_SITES, per_step
     assert sum(per_step.values()) <= PER_STEP_BUDGET, per_step
     # The set-up reads once per run (mesh check, sampler weights, loss record, the fill's
     # pairing), not per step.
-    assert sum(short.values()) <= 10 * PER_STEP_BUDGET + 10 + FILL_SETUP, short
+    tiles = TILES_SETUP if pixel_fraction < 1 else 0
+    assert sum(short.values()) <= 10 * PER_STEP_BUDGET + 10 + FILL_SETUP + tiles, short
 
 
 def test_the_budget_catches_a_per_step_read(scene, monkeypatch):
@@ -206,7 +220,7 @@ def test_the_budget_catches_a_per_step_read(scene, monkeypatch):
 
     monkeypatch.setattr(AlbedoSmoothnessTerm, "__call__", planted)
     with pytest.raises(AssertionError, match="test_device.py:planted"):
-        test_host_reads_per_step_stay_within_the_budget(scene, torch.device("cpu"))
+        test_host_reads_per_step_stay_within_the_budget(scene, torch.device("cpu"), 1.0)
 
 
 def test_a_run_on_the_device_matches_the_cpu_run(scene, device):
