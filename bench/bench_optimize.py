@@ -140,6 +140,47 @@ def main() -> None:
         print(f"  {k:32s} {v:6.2f} s")
     a, b = rows["baseline: autograd gather"], rows["pack: int32, scatter backward"]
     print(f"  speed-up {a / b:.2f}x")
+    cpu_levers(field, pts[:90000])
+
+
+def index_select_forward(enc: HashGridEncoding, points: torch.Tensor) -> torch.Tensor:
+    """The encoding's gather as CUDA runs it: index_select, then a weighted sum of (P, 8, F)."""
+    x = ((points + 1.0) * 0.5).clamp(0.0, 1.0)
+    outs = []
+    for level in range(enc.config.levels):
+        idx, w = enc._level_corners(x, level)
+        feats = enc.table.index_select(0, idx.reshape(-1)).view(*idx.shape, enc.table.shape[1])
+        outs.append((feats * w[..., None]).sum(1))
+    return torch.cat(outs, 1)
+
+
+def cpu_levers(field: HashGridField, pts: torch.Tensor, repeats: int = 7) -> None:
+    """Side by side, medians: the CPU's embedding_bag gather against index_select, and Adam's
+    fused kernel against its default (foreach) on the whole field."""
+    enc = field.encoding
+    with torch.no_grad():
+        gathers = {
+            "embedding_bag (CPU path)": lambda: enc(pts),
+            "index_select (CUDA path)": lambda: index_select_forward(enc, pts),
+        }
+        rows = {k: [] for k in gathers}
+        for _ in range(repeats):
+            for k, fn in gathers.items():
+                rows[k].append(timed(fn)[1])
+    out = field.raw(pts)
+    F.mse_loss(out, torch.zeros_like(out)).backward()
+    kinds = {"fused (CPU path)": {"fused": True}, "foreach (default)": {"foreach": True}}
+    opts = {k: torch.optim.Adam(field.parameters(), lr=1e-9, **kw) for k, kw in kinds.items()}
+    steps = {k: [] for k in kinds}
+    for _ in range(repeats):
+        for k, opt in opts.items():
+            steps[k].append(timed(opt.step)[1])
+    print(f"hash grid forward, {len(pts)} points, no gradient (median of {repeats}):")
+    for k, v in rows.items():
+        print(f"  {k:32s} {statistics.median(v):6.3f} s")
+    print(f"Adam step on the field's {sum(p.numel() for p in field.parameters())} parameters:")
+    for k, v in steps.items():
+        print(f"  {k:32s} {statistics.median(v):6.3f} s")
 
 
 if __name__ == "__main__":

@@ -73,7 +73,10 @@ def optimize_field(
     trained.train()
     for p in trained.parameters():
         p.requires_grad_(True)
-    opt = torch.optim.Adam(trained.parameters(), lr=config.lr, betas=(0.9, 0.99), eps=1e-15)
+    # The fused kernel is 3x faster than the default on the CPU (bench/bench_cpu_speed.py); CUDA
+    # keeps the default it was measured with.
+    fused = True if mesh.device.type == "cpu" else None
+    opt = torch.optim.Adam(trained.parameters(), lr=config.lr, betas=(0.9, 0.99), eps=1e-15, fused=fused)
     gen = torch.Generator().manual_seed(config.seed)
     records: list[dict[str, torch.Tensor]] = []
     t0 = time.perf_counter()

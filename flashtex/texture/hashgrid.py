@@ -125,7 +125,8 @@ class HashGridEncoding(nn.Module):
 class _InterpolateLevels(torch.autograd.Function):
     """Per level l: out[:, l] = sum_k w_l[:, k] table[idx_l[:, k]]; returns (P, L * F).
 
-    Gathers level by level (cache-friendly working sets) and, backwards, scatters every level
+    Gathers level by level (cache-friendly working sets; on the CPU with ``embedding_bag``'s
+    weighted sum) and, backwards, scatters every level
     into one gradient buffer with index_add_. Autograd's own gather backward
     (embedding_dense_backward) sorts all indices on every step, which dominated a CPU iteration.
     """
@@ -136,6 +137,11 @@ class _InterpolateLevels(torch.autograd.Function):
         ctx.table_shape = table.shape
         outs = []
         for idx, w in zip(corners[0::2], corners[1::2], strict=True):
+            if table.device.type == "cpu":
+                # One fused weighted gather, no (P, 8, F) intermediate: 1.4x faster a call on the
+                # CPU (bench/bench_optimize.py). CUDA keeps the path it was measured with.
+                outs.append(F.embedding_bag(idx, table, mode="sum", per_sample_weights=w.to(table.dtype)))
+                continue
             feats = table.index_select(0, idx.reshape(-1)).view(*idx.shape, table.shape[1])
             outs.append((feats * w[..., None]).sum(1))
         return torch.cat(outs, dim=1)
