@@ -20,7 +20,7 @@ from .mesh.vase import vase_mesh
 from .render.cameras import canonical_cameras
 from .render.gbuffer import RenderMesh, material_from_maps, render_views, shade_surface, surface
 from .render.turntable import render_turntable
-from .stage2.config import OptimizeConfig
+from .stage2.config import OptimizeConfig, auto_pixel_fraction
 from .stage2.train import train_texture
 from .texture.bake import BakedMesh, bake_field, ensure_uv
 from .texture.gltf import write_glb
@@ -54,7 +54,9 @@ def run_demo(
     log(
         f"[flashtex] {mesh.name}: {mesh.num_faces} triangles, 4 reference views at {resolution}^2 on {device}"
     )
-    config = OptimizeConfig(iterations=iterations, resolution=resolution, seed=seed)
+    config = OptimizeConfig(
+        iterations=iterations, resolution=resolution, seed=seed, pixel_fraction=auto_pixel_fraction(device)
+    )
     field = HashGridField(HashGridConfig(seed=seed))
 
     def on_step(step: int, total: int, preview) -> None:

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import torch
 
 from ..flashtex.core.budget import occlusion_bytes, train_bytes
-from ..flashtex.stage2.config import OptimizeConfig
+from ..flashtex.stage2.config import OptimizeConfig, auto_pixel_fraction
 from ..flashtex.stage2.schedule import Schedule
 from ..flashtex.stage2.sds import SDSConfig
 from ..flashtex.stage2.train import train_texture
@@ -20,6 +20,9 @@ from ._guidance import ComfyGuidance, SDSControl, view_conditionings
 from ._inputs import check_memory
 
 WARMUP = Schedule().warmup  # reconstruction-only steps first (official code: 50)
+# Stage2Settings' pixels_per_step: the share of the reference views' pixels a step shades, None
+# for the device's own (auto_pixel_fraction).
+PIXELS_PER_STEP = {"auto": None, "all": 1.0, "half": 0.5, "quarter": 0.25, "eighth": 0.125}
 
 
 @dataclass(frozen=True)
@@ -28,6 +31,7 @@ class Stage2Settings:
 
     config: dict = field(default_factory=dict)
     warmup: int = WARMUP
+    pixel_fraction: float | None = None  # None: auto_pixel_fraction of the device the run is on
 
 
 @dataclass(frozen=True)
@@ -87,13 +91,15 @@ def run_stage2(
     if not isinstance(texture, torch.nn.Module):
         raise ValueError("texture must be a trainable field (HashGridTexture), not a fixed pattern")
     settings = settings or Stage2Settings()
-    config = OptimizeConfig(
-        **{**settings.config, "iterations": iterations, "resolution": resolution, "seed": seed}
-    )
-    config.validate()
     # ComfyUI runs nodes in inference mode; the inputs' tensors are inference tensors, which
     # autograd refuses. Copies made with inference mode off are ordinary tensors.
     with torch.inference_mode(False), torch.enable_grad(), work_device() as device:
+        fraction = settings.pixel_fraction or auto_pixel_fraction(device)
+        config = OptimizeConfig(
+            **{**settings.config, "iterations": iterations, "resolution": resolution, "seed": seed},
+            pixel_fraction=fraction,
+        )
+        config.validate()
         rendered = len(reference_views) + (guidance.sds.batch_size if guidance is not None else 0)
         need = train_bytes(rendered, resolution)
         if config.occlusion:
@@ -104,7 +110,10 @@ def run_stage2(
         plan = (
             f"SDS after {settings.warmup} warm-up steps" if guidance is not None else "reference views only"
         )
-        logging.info(f"{node}: {iterations} iterations at {resolution}^2 on {device}, {plan}")
+        logging.info(
+            f"{node}: {iterations} iterations at {resolution}^2 on {device}, {plan}, "
+            f"{fraction:.0%} of the reference pixels a step"
+        )
         result = train_texture(
             uv_mesh,
             texture,

@@ -8,7 +8,7 @@ from comfy_api.latest import io
 from ..flashtex.stage2.config import OptimizeConfig
 from ._common import CATEGORY, STAGE2_SETTINGS
 from ._inputs import finite_numbers
-from ._stage2 import WARMUP, Stage2Settings
+from ._stage2 import PIXELS_PER_STEP, WARMUP, Stage2Settings
 
 NAME = "FlashTex Stage2Settings"
 D = OptimizeConfig()
@@ -65,6 +65,15 @@ class Stage2SettingsNode(io.ComfyNode):
                     step=0.1,
                     tooltip="Random shift within each pixel, pixels: fits each whole pixel, not its centre.",
                 ),
+                io.Combo.Input(
+                    "pixels_per_step",
+                    options=list(PIXELS_PER_STEP),
+                    default="auto",
+                    optional=True,  # graphs saved before it was added still validate
+                    tooltip="Share of the reference views' pixels a step shades, in random tiles (every "
+                    "pixel is fitted over the run). auto: a quarter on the CPU, where a step then costs "
+                    "about a quarter; all on a GPU, where every pixel costs little.",
+                ),
                 io.Int.Input(
                     "warmup",
                     default=WARMUP,
@@ -78,5 +87,5 @@ class Stage2SettingsNode(io.ComfyNode):
 
     @classmethod
     @finite_numbers
-    def execute(cls, warmup: int, **config) -> io.NodeOutput:
-        return io.NodeOutput(Stage2Settings(config, warmup))
+    def execute(cls, warmup: int, pixels_per_step: str = "auto", **config) -> io.NodeOutput:
+        return io.NodeOutput(Stage2Settings(config, warmup, PIXELS_PER_STEP[pixels_per_step]))
