@@ -44,7 +44,7 @@ from flashtex.render.gbuffer import (
     shade_surface,
     surface,
 )
-from flashtex.stage2.config import OptimizeConfig
+from flashtex.stage2.config import OptimizeConfig, auto_pixel_fraction
 from flashtex.stage2.loop import optimize_field
 from flashtex.stage2.reconstruction import ReconstructionTerm
 from flashtex.stage2.regularisers import AlbedoSmoothnessTerm
@@ -87,6 +87,12 @@ def main() -> None:
     ap.add_argument(
         "--fill", type=float, default=None, help="--blender: weight of the unseen fill (default: the pack's)"
     )
+    ap.add_argument(
+        "--pixel-fraction",
+        type=float,
+        default=None,
+        help="--blender: share of the reference pixels a step shades (default: the CPU's, as the workflow)",
+    )
     args = ap.parse_args()
     if args.blender:
         import blender_fidelity
@@ -107,6 +113,7 @@ def main() -> None:
             d.pixel_jitter if args.pixel_jitter is None else args.pixel_jitter,
             args.seed,
             d.lambda_fill if args.fill is None else args.fill,
+            auto_pixel_fraction("cpu") if args.pixel_fraction is None else args.pixel_fraction,
         )
         blender_fidelity.print_table(blender_fidelity.run(settings), settings)
         return

@@ -60,6 +60,7 @@ class Settings:
     pixel_jitter: float = 1.0  # OptimizeConfig.pixel_jitter
     seed: int = 0  # OptimizeConfig.seed
     fill: float = 10.0  # OptimizeConfig.lambda_fill
+    pixel_fraction: float = 0.25  # OptimizeConfig.pixel_fraction: what the workflow uses on the CPU
 
 
 def write_exr(path: Path, image: np.ndarray) -> None:
@@ -145,6 +146,7 @@ def run(settings: Settings) -> list[dict]:
                 pixel_jitter=settings.pixel_jitter,
                 seed=settings.seed,
                 lambda_fill=settings.fill,
+                pixel_fraction=settings.pixel_fraction,
             ),
             warmup=settings.iterations,
         )
@@ -178,7 +180,8 @@ def print_table(rows: list[dict], settings: Settings) -> None:
         f"\nBlender Cycles ({settings.samples} spp, denoised) at {settings.held_out} held-out views, "
         f"{settings.resolution}^2; stage 2: {settings.iterations} iterations; maps {settings.texture}^2; "
         f"occlusion {'on' if settings.occlusion else 'off'}; jitter {settings.jitter_deg:g} deg, "
-        f"{settings.pixel_jitter:g} px; fill {settings.fill:g}; seed {settings.seed}"
+        f"{settings.pixel_jitter:g} px; fill {settings.fill:g}; seed {settings.seed}; "
+        f"{settings.pixel_fraction:g} of the pixels a step"
     )
     print("masked PSNR (dB, display sRGB) against Cycles' render of the ground-truth GLB")
     print(

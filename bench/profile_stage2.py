@@ -1,15 +1,17 @@
-"""Where a stage-2 run's CPU time goes, by function: the profile issue 24 asks for first.
+"""Where a stage-2 run's CPU time goes, by function: the profile to choose speed levers by.
 
     .venv/bin/python bench/profile_stage2.py [--steps 6] [--resolution 512] [--top 25]
+        [--mesh vase|hard-surface] [--pixel-fraction 1.0]
 
 Runs ``train_texture`` as the reference-images workflow has it (4 reference views, occlusion on,
-the fill at its default weight, a fresh HashGridField) on the built-in vase with the demo's striped
-material, its references rendered by the pack itself, under ``torch.profiler`` for ``--steps``
-iterations under cProfile (set-up included: the occlusion maps, the fill's pairs), and prints the
-pack's functions and torch's backward and optimiser step by cumulative time, with their share of
-the run. (``torch.profiler`` ran this machine out of its 24 GiB within three steps.)
-The figures are measurements to choose levers by, not a benchmark of a change (that is
-``bench_optimize.py`` / ``bench_workflows.py``, old against new).
+the fill at its default weight, a fresh HashGridField) on the built-in vase with the demo's
+striped material (``--mesh hard-surface``: the fidelity benchmark's machined part and its
+checker), its references rendered by the pack itself, for ``--steps`` iterations under cProfile
+(set-up included: the occlusion maps, the fill's pairs), and prints the pack's functions and
+torch's backward and optimiser step by cumulative time, with their share of the run.
+(``torch.profiler`` ran this machine out of its 24 GiB within three steps.) The figures are
+measurements to choose levers by, not a benchmark of a change (that is ``bench_cpu_speed.py``,
+old against new in one run).
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from fidelity_cases import hard_surface_mesh  # noqa: E402
 
 from flashtex.light.builtin import default_light  # noqa: E402
 from flashtex.mesh.vase import vase_mesh  # noqa: E402
@@ -39,13 +43,23 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=6)
     parser.add_argument("--resolution", type=int, default=512)
     parser.add_argument("--top", type=int, default=25)
+    parser.add_argument("--mesh", choices=("vase", "hard-surface"), default="vase")
+    parser.add_argument("--pixel-fraction", type=float, default=1.0, help="OptimizeConfig.pixel_fraction")
     args = parser.parse_args()
-    uv_mesh = ensure_uv(vase_mesh(), "auto", 2048)
+    if args.mesh == "vase":
+        base = vase_mesh()
+        truth = ProceduralField("stripes", frequency=5.0, roughness=0.35, metallic=0.0)
+    else:
+        base = hard_surface_mesh()
+        truth = ProceduralField("checker", 2.5, roughness=0.45, metallic=0.0)
+    uv_mesh = ensure_uv(base, "auto", 2048)
     mesh = RenderMesh.from_mesh(uv_mesh)
     cams, light = canonical_cameras(), default_light()
-    truth = ProceduralField("stripes", frequency=5.0, roughness=0.35, metallic=0.0)
     references = render_views(mesh, truth, cams, light, args.resolution)
-    config = OptimizeConfig(iterations=args.steps, resolution=args.resolution, occlusion=True, jitter_deg=0.0)
+    config = OptimizeConfig(
+        iterations=args.steps, resolution=args.resolution, occlusion=True, jitter_deg=0.0,
+        pixel_fraction=args.pixel_fraction,
+    )  # fmt: skip
     profiler = cProfile.Profile()
     t0 = time.perf_counter()
     profiler.enable()

@@ -84,8 +84,10 @@ class Events:
                 return
             if isinstance(message, bytes):  # preview images
                 continue
+            received = json.loads(message)
+            received["_t"] = time.monotonic()  # when it arrived, for benchmarks' phase times
             with self._cond:
-                self.messages.append(json.loads(message))
+                self.messages.append(received)
                 self._cond.notify_all()
 
     def wait_for(self, predicate: Callable[[dict], bool], timeout_s: float, what: str = "") -> dict:
