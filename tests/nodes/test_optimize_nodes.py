@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import pytest
 import trimesh
 from gltf_check import assert_valid
-from graphs import bake_uv, export_glb, hash_grid, load_mesh, sds_optimize
+from graphs import bake_uv, export_glb, hash_grid, load_mesh, sds_optimize, speed_up
 from meshes import write_painted_box
 
 
@@ -152,3 +155,23 @@ def test_unseen_fill_is_wired_through_the_node(comfy, tmp_path):
     g["5"]["inputs"]["lambda_fill"] = -1.0
     result = comfy.run(g)
     assert not result.ok and "lambda_fill" in result.error_text()
+
+
+def test_pixels_per_step_reaches_the_run_and_older_graphs_still_validate(comfy):
+    """The shipped reference-images graph, made fast: without the pixels_per_step widget (a graph
+    saved before it existed) it validates and runs with the CPU's share, a quarter; 'all' shades
+    every pixel. The server log's plan line tells which ran."""
+    path = Path(__file__).resolve().parents[2] / "workflows" / "api" / "flashtex_reference_images.json"
+    for choice, share in ((None, "25%"), ("all", "100%")):
+        g = speed_up(json.loads(path.read_text()))
+        settings = next(n for n in g.values() if n["class_type"] == "FlashTexStage2Settings")
+        assert settings["inputs"].pop("pixels_per_step") == "auto"  # what the workflow ships
+        if choice:
+            settings["inputs"]["pixels_per_step"] = choice
+        result = comfy.run(g, timeout_s=300)
+        assert result.ok, result.error_text()
+        plans = [line for line in comfy.log_tail(200).splitlines() if "reference pixels a step" in line]
+        assert plans and plans[-1].endswith(f"{share} of the reference pixels a step"), plans[-1:]
+    settings["inputs"]["pixels_per_step"] = "most"
+    result = comfy.run(g)
+    assert not result.ok and "pixels_per_step" in result.error_text()
