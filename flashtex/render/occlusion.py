@@ -333,8 +333,9 @@ class ViewOcclusion:
         check_shape("points", points, (b, h, w, 3))
         check_shape("views", views, (b,))
         s = self.size
-        of_point = views[:, None, None].expand(b, h, w)[mask]  # (M,) the view of each covered pixel
-        xy, _ = self.cameras[of_point].project(points[mask][:, None, :], s, s)  # (M, 1, 2)
+        covered = mask.reshape(-1).nonzero().squeeze(1)  # (M,) one read of the count, as points[mask]
+        of_point = views[covered // (h * w)]  # the view of each covered pixel
+        xy, _ = self.cameras[of_point].project(points.reshape(-1, 3)[covered][:, None, :], s, s)  # (M, 1, 2)
         col = xy[:, 0, 0].floor().long().clamp(0, s - 1)
         row = xy[:, 0, 1].floor().long().clamp(0, s - 1)
         flat = self.maps.reshape(-1, self.maps.shape[-1])
