@@ -5,7 +5,10 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Callable, Iterator
 
+import torch
 from comfy_api.latest import io
+
+from ..flashtex.core.threads import thread_count
 
 MESH = io.Custom("FLASHTEX_MESH")
 TEXTURE = io.Custom("FLASHTEX_TEXTURE")
@@ -46,13 +49,19 @@ def node_errors(display_name: str) -> Iterator[None]:
 
 @contextlib.contextmanager
 def work_device() -> Iterator:
-    """The device ComfyUI's own nodes compute on (``--cpu``: the CPU); the VRAM the node used is
+    """The device ComfyUI's own nodes compute on (``--cpu``: the CPU, with torch's threads capped
+    at the cores this process may use, :mod:`flashtex.core.threads`); the VRAM the node used is
     handed back when the block ends. Results go to :func:`keep_device` for ComfyUI's cache."""
     import comfy.model_management
 
+    device = comfy.model_management.get_torch_device()
+    threads = torch.get_num_threads()
+    if device.type == "cpu":  # no more threads than the cores a container's quota gives
+        torch.set_num_threads(thread_count(threads))
     try:
-        yield comfy.model_management.get_torch_device()
+        yield device
     finally:
+        torch.set_num_threads(threads)
         comfy.model_management.soft_empty_cache()
 
 
