@@ -54,9 +54,12 @@ def run_demo(
     log(
         f"[flashtex] {mesh.name}: {mesh.num_faces} triangles, 4 reference views at {resolution}^2 on {device}"
     )
+    # The views are exact renders, so no orbit jitter (as the reference-images workflow has it):
+    # the cameras move only within the pixel, whose visibility a run rasterises once.
     config = OptimizeConfig(
-        iterations=iterations, resolution=resolution, seed=seed, pixel_fraction=auto_pixel_fraction(device)
-    )
+        iterations=iterations, resolution=resolution, seed=seed, jitter_deg=0.0,
+        pixel_fraction=auto_pixel_fraction(device),
+    )  # fmt: skip
     field = HashGridField(HashGridConfig(seed=seed))
 
     def on_step(step: int, total: int, preview) -> None:
