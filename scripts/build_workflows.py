@@ -277,8 +277,8 @@ Highlights should move over a still texture: if shading stays put, light is bake
 
 # Measured with bench/bench_workflows.py on this project's 2-core CPU machine (docs/benchmarks.md).
 CPU_TIMES = {
-    "ref_cpu": "19 min (1127 s, one run at the shipped defaults: 400 iterations at 4 x 512^2 with occlusion, "
-    "a 2048^2 bake and a 24-frame turntable)",
+    "ref_cpu": "6.5 min (391 s, one run at the shipped defaults: 400 iterations at 4 x 512^2 with occlusion, "
+    "a quarter of the pixels a step on the CPU, a 2048^2 bake and a 24-frame turntable)",
     "relight_cpu": "4 s (one run: the built-in textured vase, 24 frames at 512^2)",
 }
 
