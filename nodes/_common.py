@@ -56,12 +56,15 @@ def work_device() -> Iterator:
 
     device = comfy.model_management.get_torch_device()
     threads = torch.get_num_threads()
-    if device.type == "cpu":  # no more threads than the cores a container's quota gives
-        torch.set_num_threads(thread_count(threads))
+    # On the CPU, no more threads than the cores a container's quota or affinity gives.
+    capped = thread_count(threads) if device.type == "cpu" else threads
+    if capped != threads:
+        torch.set_num_threads(capped)
     try:
         yield device
     finally:
-        torch.set_num_threads(threads)
+        if capped != threads:
+            torch.set_num_threads(threads)
         comfy.model_management.soft_empty_cache()
 
 

@@ -73,7 +73,7 @@ def optimize_field(
     trained.train()
     for p in trained.parameters():
         p.requires_grad_(True)
-    # The fused kernel is 3x faster than the default on the CPU (bench/bench_cpu_speed.py); CUDA
+    # The fused kernel is 2-3x faster than the default on the CPU (bench/bench_optimize.py); CUDA
     # keeps the default it was measured with.
     fused = True if mesh.device.type == "cpu" else None
     opt = torch.optim.Adam(trained.parameters(), lr=config.lr, betas=(0.9, 0.99), eps=1e-15, fused=fused)

@@ -138,8 +138,8 @@ class _InterpolateLevels(torch.autograd.Function):
         outs = []
         for idx, w in zip(corners[0::2], corners[1::2], strict=True):
             if table.device.type == "cpu":
-                # One fused weighted gather, no (P, 8, F) intermediate: 1.4x faster a call on the
-                # CPU (bench/bench_optimize.py). CUDA keeps the path it was measured with.
+                # One fused weighted gather, no (P, 8, F) intermediate: 1.3-1.6x faster a call on an
+                # idle CPU (bench/bench_optimize.py). CUDA keeps the path it was measured with.
                 outs.append(F.embedding_bag(idx, table, mode="sum", per_sample_weights=w.to(table.dtype)))
                 continue
             feats = table.index_select(0, idx.reshape(-1)).view(*idx.shape, table.shape[1])
