@@ -119,6 +119,12 @@ class PixelTiles:
         self.grid = [(math.ceil(h / t) + 1, math.ceil(w / t) + 1) for _, _, h, w in self.windows]
         self.candidates = sum(a * b for a, b in self.grid)
         self.count = max(1, round(self.fraction * self.candidates))
+        # The same numbers as CPU index tensors, made once: draw() picks rows of them by view.
+        self._window_rows = torch.tensor(self.windows, device="cpu")  # (N, 4) y0, x0, h, w
+        self._offset_rows = torch.tensor(self.offsets, device="cpu")  # (N,)
+        counts = torch.tensor([a * b for a, b in self.grid], device="cpu")
+        self._grid_starts = torch.cumsum(counts, 0) - counts  # (N,) first candidate of each view
+        self._per_row = torch.tensor([b for _, b in self.grid], device="cpu")  # (N,) tiles a row
         self._cached: dict[tuple[int, int], tuple[torch.Tensor, torch.Tensor]] = {}
 
     def _window(self, mask: torch.Tensor, margin: int) -> tuple[int, int, int, int]:
@@ -134,26 +140,24 @@ class PixelTiles:
         """Whether the views' visibility is kept per shift (no orbit jitter) or made each step."""
         return self.jitter_deg == 0
 
-    def window_bytes(self) -> int:
-        """Bytes the kept visibility takes once every shift of every view was drawn."""
-        return 16 * SHIFTS_PER_AXIS**2 * sum(h * w for _, _, h, w in self.windows)
-
     def draw(self, generator: torch.Generator) -> TileBatch:
         """This step's tiles: the views' visibility at this step's jitter, cut into tiles."""
         faces, barys, eyes = self._visibility(generator)
         t, device = self.tile, self.mesh.device
         offset = torch.randint(0, t, (2,), generator=generator, device="cpu")
         chosen = torch.randperm(self.candidates, generator=generator, device="cpu")[: self.count]
-        views, origin_y, origin_x = self._tile_origins(chosen, offset)
+        views = torch.searchsorted(self._grid_starts, chosen, right=True) - 1
+        k = chosen - self._grid_starts[views]
+        y0, x0, h, w = (c[:, None, None] for c in self._window_rows[views].unbind(1))  # (K, 1, 1)
+        per_row = self._per_row[views][:, None, None]
         local = torch.arange(t, device="cpu")
-        ys = origin_y[:, None, None] + local[None, :, None]  # (K, T, 1) in the view
-        xs = origin_x[:, None, None] + local[None, None, :]  # (K, 1, T)
-        y0, x0, h, w = (torch.tensor([win[i] for win in self.windows], device="cpu")[views] for i in range(4))
-        ly, lx = ys - y0[:, None, None], xs - x0[:, None, None]
-        inside = (ly >= 0) & (ly < h[:, None, None]) & (lx >= 0) & (lx < w[:, None, None])
-        offsets = torch.tensor(self.offsets, device="cpu")[views][:, None, None]
+        ys = y0 - offset[0] + (k[:, None, None] // per_row) * t + local[None, :, None]  # (K, T, 1)
+        xs = x0 - offset[1] + (k[:, None, None] % per_row) * t + local[None, None, :]  # (K, 1, T)
+        ly, lx = ys - y0, xs - x0
+        inside = (ly >= 0) & (ly < h) & (lx >= 0) & (lx < w)
+        offsets = self._offset_rows[views][:, None, None]
         outside = faces.shape[0]  # one past the end: a background pixel appended below
-        in_window = torch.where(inside, offsets + ly * w[:, None, None] + lx, outside)
+        in_window = torch.where(inside, offsets + ly * w + lx, outside)
         n = len(self.windows)
         pixels = torch.where(inside, (views[:, None, None] * self.res + ys) * self.res + xs, n * self.res**2)
         in_window, pixels = in_window.to(device), pixels.to(device)
@@ -163,17 +167,6 @@ class PixelTiles:
         views_d = views.to(device)
         surf = surface_from_visibility(self.mesh, vis, eyes[views_d])
         return TileBatch(surf, views_d, pixels)
-
-    def _tile_origins(self, chosen: torch.Tensor, offset: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        """(K,) view, top row and left column of each chosen candidate tile."""
-        counts = torch.tensor([a * b for a, b in self.grid], device="cpu")
-        starts = torch.cumsum(counts, 0) - counts
-        views = torch.searchsorted(starts, chosen, right=True) - 1
-        k = chosen - starts[views]
-        per_row = torch.tensor([b for _, b in self.grid], device="cpu")[views]
-        y0 = torch.tensor([win[0] for win in self.windows], device="cpu")[views]
-        x0 = torch.tensor([win[1] for win in self.windows], device="cpu")[views]
-        return views, y0 - offset[0] + (k // per_row) * self.tile, x0 - offset[1] + (k % per_row) * self.tile
 
     def _visibility(self, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """The windows' faces (S,) int32 and barycentrics (S, 3), one view after another, and the
