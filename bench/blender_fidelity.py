@@ -21,6 +21,7 @@ Blender runs in its own environment (``scripts/setup_blender.sh``) through ``ble
 
 from __future__ import annotations
 
+import hashlib
 import json
 import subprocess
 import tempfile
@@ -30,13 +31,26 @@ from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
-from fidelity_cases import assets, back_project, display, held_out_cameras, map_errors, masked_psnr
+import torch
+from fidelity_cases import (
+    assets,
+    back_project,
+    display,
+    held_out_cameras,
+    map_errors,
+    masked_psnr,
+    metal_pixels,
+    metallic_errors,
+)
 
 from flashtex.light.builtin import load_environment, studio_environment
 from flashtex.light.prefiltered import EnvironmentLight
 from flashtex.mesh.load import load_mesh
 from flashtex.render.cameras import Cameras, canonical_cameras
+from flashtex.render.gbuffer import RenderMesh, surface
+from flashtex.render.occlusion import ViewOcclusion
 from flashtex.stage2.config import OptimizeConfig
+from flashtex.stage2.reconstruction import render_field
 from flashtex.stage2.train import train_texture
 from flashtex.texture.bake import BakedMesh, bake_field, ensure_uv, maps_from_mesh
 from flashtex.texture.gltf import write_glb
@@ -75,35 +89,80 @@ def read_exr(path: str) -> np.ndarray:
     return buf.get_pixels(oiio.FLOAT).reshape(buf.spec().height, buf.spec().width, -1)
 
 
+CACHE = REPO / "bench" / "out" / "blender-cache"
+
+
+def _digest(*parts: bytes) -> str:
+    h = hashlib.sha256()
+    for p in parts:
+        h.update(hashlib.sha256(p).digest())
+    return h.hexdigest()[:32]
+
+
 def blender_render(jobs: list[tuple[Path, Path, Cameras, int, str]], samples: int, work: Path) -> dict:
     """Render ``(glb, hdri, cameras, size, tag)`` jobs in one Blender process; returns
-    ``{tag: (N, H, W, 4) linear RGBA}``."""
+    ``{tag: (N, H, W, 4) linear RGBA}``.
+
+    Each image is kept in ``bench/out/blender-cache`` under a digest of the GLB's bytes, the HDRI's pixels,
+    the camera, size, samples and ``blender_render.py`` itself, so a rerun renders only what
+    changed (the ground truth and the baseline stay; a new result is rendered).
+    """
+    CACHE.mkdir(parents=True, exist_ok=True)
+    script = (REPO / "bench" / "blender_render.py").read_bytes()
     renders, outs = [], {}
     for glb, hdri, cams, size, tag in jobs:
         outs[tag] = []
+        # The HDRI by its pixels: an EXR's header holds the time it was written.
+        files = _digest(Path(glb).read_bytes(), read_exr(str(hdri)).tobytes(), script)
         for k in range(len(cams)):
-            out = work / f"{tag}_{k}.exr"
             eye = cams.eye[k].tolist()
-            renders.append(
-                {
-                    "glb": str(glb),
-                    "hdri": str(hdri),
-                    "out": str(out),
-                    "eye": eye,
-                    "fov_deg": float(cams.fov_deg[k]),
-                    "size": size,
-                }
-            )
+            key = _digest(files.encode(), json.dumps([eye, float(cams.fov_deg[k]), size, samples]).encode())
+            out = CACHE / f"{key}.exr"
+            if not out.exists():
+                renders.append(
+                    {
+                        "glb": str(glb),
+                        "hdri": str(hdri),
+                        "out": str(out),
+                        "eye": eye,
+                        "fov_deg": float(cams.fov_deg[k]),
+                        "size": size,
+                    }
+                )
             outs[tag].append(out)
-    job = work / f"job_{time.monotonic_ns()}.json"
-    job.write_text(json.dumps({"samples": samples, "renders": renders}))
-    subprocess.run(
-        [str(BLENDER_PYTHON), str(REPO / "bench" / "blender_render.py"), str(job)],
-        check=True,
-        capture_output=True,
-        text=True,
-    )
+    if renders:
+        job = work / f"job_{time.monotonic_ns()}.json"
+        job.write_text(json.dumps({"samples": samples, "renders": renders}))
+        subprocess.run(
+            [str(BLENDER_PYTHON), str(REPO / "bench" / "blender_render.py"), str(job)],
+            check=True,
+            capture_output=True,
+            text=True,
+        )
     return {tag: np.stack([read_exr(str(p)) for p in paths]) for tag, paths in outs.items()}
+
+
+def pack_render(
+    mesh, truth, cameras: Cameras, res: int, light: EnvironmentLight, cycles: np.ndarray, settings: Settings
+) -> np.ndarray:
+    """The pack's own render of the true material at ``cameras``, (N, res, res, 4) linear RGBA: the
+    reconstruction's forward model (with its shadows when ``settings.occlusion``; blocked
+    directions see the mean radiance of Cycles' render ``cycles``, as stage 2 takes it from the
+    references). What stage 2 could reach at best: its ceiling."""
+    rm = RenderMesh.from_mesh(mesh)
+    with torch.no_grad():
+        surf = surface(rm, cameras, res, res)
+        lit = light
+        if settings.occlusion:
+            covered = torch.from_numpy(cycles[..., 3] >= 0.999) & surf.mask
+            indirect = torch.from_numpy(cycles[..., :3])[covered].mean(0).float()
+            lit = ViewOcclusion(rm, cameras, res, light, indirect, surf=surf).light_for(
+                surf.points, surf.mask
+            )
+        rgb, _ = render_field(truth, surf, lit)
+    out = torch.zeros(*surf.mask.shape, 4)
+    out[surf.mask] = torch.cat([rgb, torch.ones_like(rgb[:, :1])], 1)
+    return out.numpy()
 
 
 def run(settings: Settings) -> list[dict]:
@@ -119,7 +178,7 @@ def run(settings: Settings) -> list[dict]:
     refs_cams, held = canonical_cameras(), held_out_cameras(settings.held_out, 25.0)
     R, rows = settings.resolution, []
     for mesh, truth in assets():
-        if mesh.name != settings.only and (settings.only or mesh.name == "chain-links"):
+        if mesh.name != settings.only and (settings.only or mesh.name in ("chain-links", "metals")):
             continue
         t0 = time.perf_counter()
         name = mesh.name
@@ -169,6 +228,18 @@ def run(settings: Settings) -> list[dict]:
                 row[f"{tag}_{lt}"] = masked_psnr(img[f"{tag}_{lt}"], img[f"truth_{lt}"], alpha)
         row["reexport"] = masked_psnr(img["again_same"], img["truth_same"], img["truth_same"][..., 3])
         row["mae"] = map_errors(ours_maps, truth_maps)
+        row["metallic_mae"] = metallic_errors(ours_maps, truth_maps)
+        ceiling = pack_render(loaded, truth, held, R, light, img["truth_same"], settings)
+        alpha = img["truth_same"][..., 3]
+        row["ceiling"] = masked_psnr(ceiling, img["truth_same"], alpha)
+        metal = metal_pixels(loaded, truth, held, R)
+        if metal.any():
+            for part, region in (("metal", metal), ("rest", ~metal)):
+                row[f"ours_same_{part}"] = masked_psnr(img["ours_same"], img["truth_same"], alpha, region)
+                row[f"ours_turned_{part}"] = masked_psnr(
+                    img["ours_turned"], img["truth_turned"], img["truth_turned"][..., 3], region
+                )
+                row[f"ceiling_{part}"] = masked_psnr(ceiling, img["truth_same"], alpha, region)
         row["seconds"] = time.perf_counter() - t0
         rows.append(row)
         print(f"[{name}: {row['seconds']:.0f} s] {row}", flush=True)
@@ -195,3 +266,21 @@ def print_table(rows: list[dict], settings: Settings) -> None:
             f"{r['base_same']:9.2f} {r['base_turned']:11.2f} {r['reexport']:9.2f} {a:7.3f} {ro:6.3f} "
             f"{me:6.3f} {mm:6.3f}"
         )
+    print("\nthe pack's render of the true material (its ceiling), and metal parts against the rest")
+    print(
+        f"{'asset':13s} {'ceiling':>7s} {'metal':>6s} {'rest':>6s} | {'ours metal':>10s} {'rest':>6s} "
+        f"{'turned metal':>12s} {'rest':>6s} | {'metallic MAE metal':>18s} {'dielectric':>10s}"
+    )
+    for r in rows:
+        mm, md = r["metallic_mae"]
+        parts = [r.get(k, float("nan")) for k in ("ceiling_metal", "ceiling_rest", "ours_same_metal",
+                 "ours_same_rest", "ours_turned_metal", "ours_turned_rest")]  # fmt: skip
+        print(
+            f"{r['asset']:13s} {r['ceiling']:7.2f} {parts[0]:6.2f} {parts[1]:6.2f} | {parts[2]:10.2f} "
+            f"{parts[3]:6.2f} {parts[4]:12.2f} {parts[5]:6.2f} | {mm:18.3f} {md:10.3f}"
+        )
+    out = REPO / "bench" / "out"
+    out.mkdir(exist_ok=True)
+    (out / f"blender_fidelity_{int(time.time())}.json").write_text(
+        json.dumps({"settings": settings.__dict__, "rows": rows}, indent=1, default=str)
+    )

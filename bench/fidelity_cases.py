@@ -160,14 +160,100 @@ class LinkMaterials:
         return {"albedo": albedo, "roughness": rough, "metallic": 0.9 * metal, "normal": normal}
 
 
+# Measured linear base colours of glTF metals (metallic 1), beyond the paper's albedo cap of 0.8.
+COPPER = (0.955, 0.638, 0.538)
+GOLD = (1.0, 0.766, 0.336)
+ALUMINIUM = (0.913, 0.922, 0.924)
+
+
+def metal_parts() -> list[tuple[trimesh.Trimesh, tuple[float, float, float], float, float]]:
+    """The parts of the metal asset: ``(mesh, base colour, roughness, metallic)`` each, on a painted
+    base (y up): a flat copper block, a gold sphere, an aluminium cylinder (flat cap, curved side),
+    a red plastic block and a white ceramic cylinder."""
+    base = trimesh.creation.box([2.0, 0.3, 1.2])
+    copper = trimesh.creation.box([0.55, 0.55, 0.55])
+    copper.apply_translation([-0.6, 0.15 + 0.275, -0.05])
+    gold = trimesh.creation.icosphere(3, radius=0.3)
+    gold.apply_translation([0.05, 0.15 + 0.3, 0.2])
+    alu = trimesh.creation.cylinder(0.22, 0.7, sections=32)
+    alu.apply_transform(trimesh.transformations.rotation_matrix(-math.pi / 2, [1, 0, 0]))
+    alu.apply_translation([0.65, 0.15 + 0.35, -0.25])
+    red = trimesh.creation.box([0.35, 0.3, 0.35])
+    red.apply_translation([0.65, 0.15 + 0.15, 0.33])
+    white = trimesh.creation.cylinder(0.12, 0.45, sections=24)
+    white.apply_transform(trimesh.transformations.rotation_matrix(-math.pi / 2, [1, 0, 0]))
+    white.apply_translation([-0.05, 0.15 + 0.225, -0.35])
+    return [
+        (base, (0.22, 0.32, 0.5), 0.6, 0.0),
+        (copper, COPPER, 0.3, 1.0),
+        (gold, GOLD, 0.2, 1.0),
+        (alu, ALUMINIUM, 0.45, 1.0),
+        (red, (0.7, 0.12, 0.1), 0.5, 0.0),
+        (white, (0.8, 0.78, 0.74), 0.35, 0.0),
+    ]
+
+
+class PartMaterials:
+    """A material per part, found by the part's bounding box (parts are tested in reverse
+    order, so a part standing on the base wins on their shared contact face).
+
+    Args:
+        boxes: (K, 2, 3) each part's bounding box in the space the points come in.
+        albedo: (K, 3); roughness, metallic: (K,).
+    """
+
+    def __init__(self, boxes: np.ndarray, albedo, roughness, metallic) -> None:
+        self.boxes = torch.as_tensor(np.asarray(boxes), dtype=torch.float32)
+        self.albedo = torch.tensor(albedo, dtype=torch.float32)
+        self.roughness = torch.tensor(roughness, dtype=torch.float32)
+        self.metallic = torch.tensor(metallic, dtype=torch.float32)
+
+    def part_of(self, p: torch.Tensor) -> torch.Tensor:
+        """(P,) int64 the part of each point (0, the first part, where no box holds it)."""
+        part = torch.zeros(p.shape[0], dtype=torch.long, device=p.device)
+        boxes = self.boxes.to(p)
+        pad = 1e-4
+        for k in range(1, len(boxes)):
+            inside = ((p >= boxes[k, 0] - pad) & (p <= boxes[k, 1] + pad)).all(-1)
+            part = torch.where(inside, torch.full_like(part, k), part)
+        return part
+
+    def __call__(self, p: torch.Tensor) -> dict[str, torch.Tensor]:
+        k = self.part_of(p).cpu()
+        normal = torch.zeros_like(p)
+        normal[:, 2] = 1.0
+        return {
+            "albedo": self.albedo[k].to(p),
+            "roughness": self.roughness[k, None].to(p),
+            "metallic": self.metallic[k, None].to(p),
+            "normal": normal,
+        }
+
+
+def metal_mesh() -> tuple[Mesh, PartMaterials]:
+    """The metal asset (:func:`metal_parts`) normalised, its normals split at 30 degrees, and its
+    materials in the normalised space."""
+    parts = metal_parts()
+    v, f = concatenate_parts([p[0] for p in parts])
+    v, to_world = normalize_mesh(v)
+    vmapping, f, v_nrm = crease_normals(v, f, 30.0)
+    sizes = np.cumsum([0] + [len(p[0].vertices) for p in parts])
+    boxes = np.stack([[v[a:b].min(0), v[a:b].max(0)] for a, b in zip(sizes[:-1], sizes[1:], strict=True)])
+    materials = PartMaterials(boxes, [p[1] for p in parts], [p[2] for p in parts], [p[3] for p in parts])
+    mesh = Mesh(v[vmapping].astype(np.float32), f, None, to_world, "metals", v_nrm=v_nrm)
+    return mesh, materials
+
+
 def assets() -> list[tuple[Mesh, ProceduralField]]:
     """The assets in normalised space (``to_world`` = identity), where the cameras are; the chain
-    with part-wise materials (``chain-links``) runs only when asked for by name."""
+    with part-wise materials (``chain-links``) and the metal asset (``metals``) run only when
+    asked for by name."""
     cases = [
         (hard_surface_mesh(), ProceduralField("checker", 2.5, roughness=0.45, metallic=0.0)),
         (vase_mesh(), ProceduralField("stripes", 5.0, roughness=0.35, metallic=0.0)),
         (chain_mesh(), ProceduralField("checker", 3.0, roughness=0.4, metallic=0.9)),
         (replace(chain_mesh(), name="chain-links"), LinkMaterials()),
+        metal_mesh(),
     ]
     return [(replace(mesh, to_world=np.eye(4)), truth) for mesh, truth in cases]
 
@@ -184,10 +270,34 @@ def display(rgba: np.ndarray) -> torch.Tensor:
     return linear_to_display(torch.from_numpy(np.ascontiguousarray(rgba[..., :3])))
 
 
-def masked_psnr(a: np.ndarray, b: np.ndarray, truth_alpha: np.ndarray) -> float:
+def masked_psnr(
+    a: np.ndarray, b: np.ndarray, truth_alpha: np.ndarray, region: torch.Tensor | None = None
+) -> float:
+    """PSNR in display sRGB over the pixels the truth covers fully (and lie in ``region``, (N, H, W))."""
     mask = torch.from_numpy(truth_alpha >= 0.999)
+    if region is not None:
+        mask = mask & region
     mse = ((display(a) - display(b)) ** 2)[mask].mean().item()
     return 10 * math.log10(1.0 / max(mse, 1e-12))
+
+
+def metal_pixels(mesh: Mesh, truth, cameras: Cameras, res: int) -> torch.Tensor:
+    """(N, res, res) bool: the pixels whose surface has a true metallic above 0.5 (the pack's
+    rasteriser, the cameras Cycles renders with)."""
+    from flashtex.render.gbuffer import RenderMesh, surface
+
+    surf = surface(RenderMesh.from_mesh(mesh), cameras, res, res)
+    out = torch.zeros(surf.mask.shape, dtype=torch.bool)
+    out[surf.mask] = truth(surf.points[surf.mask])["metallic"][:, 0] > 0.5
+    return out
+
+
+def metallic_errors(ours: TextureMaps, truth: TextureMaps) -> tuple[float, float]:
+    """Mean |metallic error| over covered texels of true metal (metallic > 0.5) and of the rest."""
+    m = truth.coverage.astype(bool) & ours.coverage.astype(bool)
+    metal = truth.metallic[..., 0] > 0.5
+    err = np.abs(ours.metallic[..., 0] - truth.metallic[..., 0])
+    return float(err[m & metal].mean()) if (m & metal).any() else float("nan"), float(err[m & ~metal].mean())
 
 
 def map_errors(ours: TextureMaps, truth: TextureMaps) -> tuple[float, float, float, float]:
