@@ -7,6 +7,7 @@ from comfy_api.latest import io
 
 from ..flashtex.stage2.init_from_colors import fit_albedo, has_colours
 from ..flashtex.texture.hashgrid import HashGridConfig, HashGridField
+from ..flashtex.texture.ranges import RANGE_PRESETS
 from ._common import CATEGORY, MESH, TEXTURE, keep_device, node_errors, progress, work_device
 from ._inputs import finite_numbers
 
@@ -69,6 +70,15 @@ class HashGridTexture(io.ComfyNode):
                     max=2**31 - 1,
                     control_after_generate=True,
                 ),
+                io.Combo.Input(
+                    "ranges",
+                    options=list(RANGE_PRESETS),
+                    default=D.ranges,
+                    optional=True,  # graphs saved before it was added still validate
+                    tooltip="Output ranges. paper: albedo 0.03-0.8, metallic 0-0.9 (FlashTex; for text "
+                    "prompts). gltf: albedo and metallic 0-1, what real metals need (copper, gold, "
+                    "aluminium lie above 0.8); the reference-images workflow uses it.",
+                ),
                 MESH.Input(
                     "init_mesh",
                     optional=True,
@@ -99,11 +109,13 @@ class HashGridTexture(io.ComfyNode):
         seed,
         init_steps=200,
         init_mesh=None,
+        ranges=D.ranges,
     ) -> io.NodeOutput:
         with node_errors(NAME):
             config = HashGridConfig(
-                levels, features_per_level, log2_table_size, base_resolution, per_level_scale, hidden, seed
-            )
+                levels, features_per_level, log2_table_size, base_resolution, per_level_scale, hidden, seed,
+                ranges,
+            )  # fmt: skip
             field = HashGridField(config)
             if init_mesh is not None:
                 if not has_colours(init_mesh):

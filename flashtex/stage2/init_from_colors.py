@@ -10,7 +10,7 @@ import torch.nn.functional as F
 from ..mesh.surface_points import SurfaceSampler
 from ..mesh.triangle_mesh import Mesh
 from ..render.gbuffer import RenderMesh
-from ..texture.hashgrid import ALBEDO_RANGE
+from ..texture.ranges import ranges_of
 from .config import OptimizeConfig
 from .context import StepContext
 from .loop import optimize_field
@@ -47,7 +47,8 @@ def surface_colours(mesh: Mesh, face: torch.Tensor, bary: torch.Tensor) -> torch
 
 class AlbedoFitTerm:
     """mean |albedo(p) - colour(p)|^2 at ``points`` random surface points p per step, ``colour``
-    the file's colours (:func:`surface_colours`) clamped to the field's albedo range [0.03, 0.8].
+    the file's colours (:func:`surface_colours`) clamped to the field's albedo range
+    (:func:`flashtex.texture.ranges.ranges_of`: [0.03, 0.8] for the paper's, [0, 1] for glTF's).
 
     A loss term for :func:`flashtex.stage2.loop.optimize_field` (kind ``"recon"``); the points are
     drawn from the run's CPU generator.
@@ -69,7 +70,7 @@ class AlbedoFitTerm:
         if self._sampler is None or self._sampler.v_pos.device != ctx.mesh.device:
             self._sampler = SurfaceSampler(ctx.mesh.v_pos, ctx.mesh.t_pos_idx)
         face, bary = self._sampler.sample(self.points, ctx.generator)
-        target = surface_colours(self.mesh, face, bary).clamp(*ALBEDO_RANGE)
+        target = surface_colours(self.mesh, face, bary).clamp(*ranges_of(ctx.field).albedo)
         return ((ctx.field(self._sampler.points(face, bary))["albedo"] - target) ** 2).mean()
 
 
@@ -87,8 +88,9 @@ def fit_albedo(
 
     Only albedo is supervised (roughness, metallic and bump share the grid and MLP, so they drift
     from their initial values; stage 2 sets them). Target colours are clamped to the field's
-    albedo range [0.03, 0.8]. It is :func:`flashtex.stage2.loop.optimize_field` with the one term
-    :class:`AlbedoFitTerm`; samples are drawn from its CPU generator (:mod:`flashtex.core.draws`).
+    albedo range (:func:`flashtex.texture.ranges.ranges_of`). It is
+    :func:`flashtex.stage2.loop.optimize_field` with the one term :class:`AlbedoFitTerm`; samples
+    are drawn from its CPU generator (:mod:`flashtex.core.draws`).
 
     Args:
         field: the field to start from (not changed).

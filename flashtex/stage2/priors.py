@@ -9,8 +9,10 @@ random surface points that the albedo regulariser draws too
 (:func:`flashtex.stage2.context.surface_neighbours`: one field call for all of them); on their own
 (``loss``) on points they draw from the generator given:
 
-* :class:`MetallicBinaryTerm`: ``w * mean(m (1 - m))``: 0 at m = 0 or 1, largest at 0.5, so
-  metallic goes to one end unless the references need a mix (real materials are metal or not).
+* :class:`MetallicBinaryTerm`: ``w * mean(u (1 - u))`` with ``u`` the metallic rescaled from the
+  field's metallic range to [0, 1] (:func:`flashtex.texture.ranges.ranges_of`): 0 at either end
+  of the range, largest in its middle, so metallic goes to one end unless the references need a
+  mix (real materials are metal or not).
 * :class:`RoughnessSmoothnessTerm`: ``w * mean |r(p) - r(p + delta)|^2``, delta ~ N(0, s^2)
   per axis: roughness varies slowly over a surface.
 * :class:`BumpTerm`: ``w * mean |n_ts - (0, 0, 1)|^2``: the tangent-space normal stays flat
@@ -27,6 +29,7 @@ import torch
 from ..core import draws
 from ..mesh.surface_points import SurfaceSampler
 from ..render.gbuffer import RenderMesh
+from ..texture.ranges import GLTF_RANGES, ranges_of
 from .context import surface_neighbours
 
 PRIOR_POINTS = 8192
@@ -63,7 +66,9 @@ class _PriorTerm:
 
 
 class MetallicBinaryTerm(_PriorTerm):
-    """``weight * mean(m (1 - m))`` over random surface points (None when ``weight`` is 0).
+    """``weight * mean(u (1 - u))``, ``u = (m - low) / (high - low)`` in the field's metallic range,
+    over random surface points (None when ``weight`` is 0). With the paper's range [0, 0.9] its
+    ends are 0 and 0.9, the most metal such a field can be; with glTF's, 0 and 1.
 
     Example:
         >>> from flashtex.texture.procedural import ProceduralField
@@ -77,10 +82,20 @@ class MetallicBinaryTerm(_PriorTerm):
     """
 
     name = "metallic_binary"
+    metallic_range = GLTF_RANGES.metallic
+
+    def __call__(self, ctx) -> torch.Tensor | None:
+        self.metallic_range = ranges_of(ctx.field).metallic
+        return super().__call__(ctx)
+
+    def loss(self, field, generator: torch.Generator) -> torch.Tensor:
+        self.metallic_range = ranges_of(field).metallic
+        return super().loss(field, generator)
 
     def value(self, at_p: dict, at_q: dict | None = None) -> torch.Tensor:
-        m = at_p["metallic"]
-        return self.weight * (m * (1.0 - m)).mean()
+        low, high = self.metallic_range
+        u = (at_p["metallic"] - low) / (high - low)
+        return self.weight * (u * (1.0 - u)).mean()
 
 
 class RoughnessSmoothnessTerm(_PriorTerm):

@@ -22,9 +22,12 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-ALBEDO_RANGE = (0.03, 0.8)
-METALLIC_RANGE = (0.0, 0.9)
-ROUGHNESS_RANGE = (0.08, 0.9)
+from .ranges import PAPER_RANGES, RANGE_PRESETS, FieldRanges, preset_ranges
+
+# The paper's ranges, the default preset (flashtex.texture.ranges holds both presets).
+ALBEDO_RANGE = PAPER_RANGES.albedo
+METALLIC_RANGE = PAPER_RANGES.metallic
+ROUGHNESS_RANGE = PAPER_RANGES.roughness
 # Instant-NGP's hash primes, the middle one as the int32 with the same low 32 bits.
 _PRIMES = (1, 2654435761 - (1 << 32), 805459861)
 
@@ -40,6 +43,7 @@ class HashGridConfig:
     per_level_scale: float = 1.447
     hidden: int = 64
     seed: int = 0
+    ranges: str = "paper"  # the output ranges' preset (flashtex.texture.ranges): "paper" or "gltf"
 
     def resolutions(self) -> list[int]:
         return [int(self.base_resolution * self.per_level_scale**level) for level in range(self.levels)]
@@ -52,6 +56,7 @@ class HashGridConfig:
             (2 <= self.base_resolution <= 4096, "base_resolution must be in [2, 4096]"),
             (1.0 <= self.per_level_scale <= 4.0, "per_level_scale must be in [1, 4]"),
             (8 <= self.hidden <= 1024, "hidden must be in [8, 1024]"),
+            (self.ranges in RANGE_PRESETS, f"ranges must be one of {list(RANGE_PRESETS)}"),
         ]
         for ok, message in checks:
             if not ok:
@@ -161,9 +166,11 @@ class _InterpolateLevels(torch.autograd.Function):
 class HashGridField(nn.Module):
     """The FlashTex texture: hash encoding + MLP -> material dict (:mod:`flashtex.texture.field`).
 
-    Output ranges (sigmoid, then remapped): albedo in [0.03, 0.8], metallic in [0, 0.9],
-    roughness in [0.08, 0.9]; the tangent-space normal is ``normalize(2 s - 1 + (0, 0, 1))`` of
-    the sigmoid ``s`` of the bump outputs, so a field at init (s = 0.5) has flat normals.
+    Output ranges (sigmoid, then remapped) are the config's preset (:mod:`flashtex.texture.ranges`):
+    ``"paper"`` albedo in [0.03, 0.8], metallic in [0, 0.9], roughness in [0.08, 0.9]; ``"gltf"``
+    albedo and metallic in [0, 1], roughness in [0.08, 1]. The tangent-space normal is
+    ``normalize(2 s - 1 + (0, 0, 1))`` of the sigmoid ``s`` of the bump outputs, so a field at
+    init (s = 0.5) has flat normals.
 
     Example:
         >>> f = HashGridField(HashGridConfig(levels=4, log2_table_size=12))
@@ -174,6 +181,7 @@ class HashGridField(nn.Module):
     def __init__(self, config: HashGridConfig | None = None, backend: str = "torch") -> None:
         super().__init__()
         self.config = config or HashGridConfig()
+        self.ranges: FieldRanges = preset_ranges(self.config.ranges)
         if backend not in ("torch", "tcnn"):
             raise ValueError(f"backend must be 'torch' or 'tcnn'. Got {backend!r}")
         self.backend = backend
@@ -202,9 +210,9 @@ class HashGridField(nn.Module):
         s = torch.sigmoid(self.raw(points))
         bump = 2.0 * s[:, 5:8] - 1.0 + s.new_tensor([0.0, 0.0, 1.0])
         return {
-            "albedo": remap(s[:, 0:3], ALBEDO_RANGE),
-            "roughness": remap(s[:, 4:5], ROUGHNESS_RANGE),
-            "metallic": remap(s[:, 3:4], METALLIC_RANGE),
+            "albedo": remap(s[:, 0:3], self.ranges.albedo),
+            "roughness": remap(s[:, 4:5], self.ranges.roughness),
+            "metallic": remap(s[:, 3:4], self.ranges.metallic),
             "normal": F.normalize(bump, dim=1, eps=1e-8),
         }
 

@@ -6,6 +6,7 @@ from flashtex.mesh.triangle_mesh import Mesh
 from flashtex.render.gbuffer import RenderMesh
 from flashtex.stage2.priors import BumpTerm, MetallicBinaryTerm, RoughnessSmoothnessTerm, prior_terms
 from flashtex.texture.procedural import ProceduralField
+from flashtex.texture.ranges import GLTF_RANGES, PAPER_RANGES
 
 
 @pytest.fixture(scope="module")
@@ -101,3 +102,11 @@ def test_in_a_run_the_regularisers_share_one_field_call(ball):
 def test_points_must_be_positive(ball):
     with pytest.raises(ValueError, match="points must be >= 1. Got 0"):
         BumpTerm(ball, 1.0, points=0)
+
+
+def test_metallic_binary_follows_the_fields_metallic_range(ball):
+    field = Constant(0.9)
+    field.ranges = PAPER_RANGES  # a paper-range field is as metal as it can be at 0.9
+    assert float(MetallicBinaryTerm(ball, weight=1.0, points=64).loss(field, gen())) == pytest.approx(0.0)
+    field.ranges = GLTF_RANGES
+    assert float(MetallicBinaryTerm(ball, weight=1.0, points=64).loss(field, gen())) == pytest.approx(0.09)
