@@ -44,12 +44,13 @@ from flashtex.render.gbuffer import (
     shade_surface,
     surface,
 )
-from flashtex.stage2.config import OptimizeConfig, auto_pixel_fraction
+from flashtex.stage2.config import SPECULAR_MODELS, OptimizeConfig, auto_pixel_fraction
 from flashtex.stage2.loop import optimize_field
 from flashtex.stage2.reconstruction import ReconstructionTerm
 from flashtex.stage2.regularisers import AlbedoSmoothnessTerm
 from flashtex.texture.bake import bake_field, ensure_uv
 from flashtex.texture.hashgrid import HashGridField
+from flashtex.texture.ranges import RANGE_PRESETS
 
 
 def main() -> None:
@@ -93,6 +94,18 @@ def main() -> None:
         default=None,
         help="--blender: share of the reference pixels a step shades (default: the CPU's, as the workflow)",
     )
+    ap.add_argument(
+        "--specular",
+        choices=SPECULAR_MODELS,
+        default="sampled",
+        help="--blender: stage 2's specular (the reference-images workflow: sampled, the mesh in the lobe)",
+    )
+    ap.add_argument(
+        "--ranges",
+        choices=tuple(RANGE_PRESETS),
+        default="gltf",
+        help="--blender: the field's output ranges (the reference-images workflow: gltf)",
+    )
     args = ap.parse_args()
     if args.blender:
         import blender_fidelity
@@ -114,6 +127,8 @@ def main() -> None:
             args.seed,
             d.lambda_fill if args.fill is None else args.fill,
             auto_pixel_fraction("cpu") if args.pixel_fraction is None else args.pixel_fraction,
+            args.specular,
+            args.ranges,
         )
         blender_fidelity.print_table(blender_fidelity.run(settings), settings)
         return

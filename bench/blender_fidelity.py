@@ -48,13 +48,14 @@ from flashtex.light.prefiltered import EnvironmentLight
 from flashtex.mesh.load import load_mesh
 from flashtex.render.cameras import Cameras, canonical_cameras
 from flashtex.render.gbuffer import RenderMesh, surface
-from flashtex.render.occlusion import ViewOcclusion
+from flashtex.render.occlusion import ShadowMaps, ViewOcclusion
+from flashtex.render.sampled_specular import SampledSpecular, ViewRadiance, blocker_for
 from flashtex.stage2.config import OptimizeConfig
 from flashtex.stage2.reconstruction import render_field
 from flashtex.stage2.train import train_texture
 from flashtex.texture.bake import BakedMesh, bake_field, ensure_uv, maps_from_mesh
 from flashtex.texture.gltf import write_glb
-from flashtex.texture.hashgrid import HashGridField
+from flashtex.texture.hashgrid import HashGridConfig, HashGridField
 
 REPO = Path(__file__).resolve().parents[1]
 BLENDER_PYTHON = REPO / ".venv-blender" / "bin" / "python"
@@ -75,6 +76,8 @@ class Settings:
     seed: int = 0  # OptimizeConfig.seed
     fill: float = 10.0  # OptimizeConfig.lambda_fill
     pixel_fraction: float = 0.25  # OptimizeConfig.pixel_fraction: what the workflow uses on the CPU
+    specular: str = "split_sum"  # OptimizeConfig.specular (the reference-images workflow: sampled)
+    ranges: str = "paper"  # HashGridConfig.ranges (the reference-images workflow: gltf)
 
 
 def write_exr(path: Path, image: np.ndarray) -> None:
@@ -143,23 +146,44 @@ def blender_render(jobs: list[tuple[Path, Path, Cameras, int, str]], samples: in
 
 
 def pack_render(
-    mesh, truth, cameras: Cameras, res: int, light: EnvironmentLight, cycles: np.ndarray, settings: Settings
+    mesh,
+    truth,
+    cameras: Cameras,
+    res: int,
+    light: EnvironmentLight,
+    cycles: np.ndarray,
+    settings: Settings,
+    refs: np.ndarray,
+    draws: int = 16,
 ) -> np.ndarray:
     """The pack's own render of the true material at ``cameras``, (N, res, res, 4) linear RGBA: the
     reconstruction's forward model (with its shadows when ``settings.occlusion``; blocked
     directions see the mean radiance of Cycles' render ``cycles``, as stage 2 takes it from the
-    references). What stage 2 could reach at best: its ceiling."""
+    references; with ``settings.specular == "sampled"`` the mesh in the way of the specular,
+    lit by the reference views ``refs`` (4, res, res, 4) as stage 2 has them, the mean of
+    ``draws`` draws). What stage 2 could reach at best: its ceiling."""
     rm = RenderMesh.from_mesh(mesh)
     with torch.no_grad():
         surf = surface(rm, cameras, res, res)
+        covered = torch.from_numpy(cycles[..., 3] >= 0.999) & surf.mask
+        indirect = torch.from_numpy(cycles[..., :3])[covered].mean(0).float()
         lit = light
         if settings.occlusion:
-            covered = torch.from_numpy(cycles[..., 3] >= 0.999) & surf.mask
-            indirect = torch.from_numpy(cycles[..., :3])[covered].mean(0).float()
-            lit = ViewOcclusion(rm, cameras, res, light, indirect, surf=surf).light_for(
-                surf.points, surf.mask
-            )
-        rgb, _ = render_field(truth, surf, lit)
+            shadows = ViewOcclusion(rm, cameras, res, light, indirect, surf=surf)
+            lit = shadows.light_for(surf.points, surf.mask)
+        if settings.specular == "sampled":
+            ref_cams = canonical_cameras()
+            ref_surf = surface(rm, ref_cams, res, res)
+            linear = torch.from_numpy(refs[..., :3]).float()
+            views = ViewRadiance(ref_cams, ref_surf.vis.depth, linear, linear[ref_surf.mask].mean(0))
+            blocker = blocker_for(rm, lambda: ShadowMaps(rm))
+            specular = SampledSpecular(light, blocker, views, OptimizeConfig().specular_samples)
+            rgb = 0
+            for i in range(draws):
+                shift = torch.tensor([(i + 0.5) / draws, (i * 0.6180339887) % 1.0])
+                rgb = rgb + render_field(truth, surf, lit, specular=specular, shift=shift)[0] / draws
+        else:
+            rgb, _ = render_field(truth, surf, lit)
     out = torch.zeros(*surf.mask.shape, 4)
     out[surf.mask] = torch.cat([rgb, torch.ones_like(rgb[:, :1])], 1)
     return out.numpy()
@@ -190,7 +214,7 @@ def run(settings: Settings) -> list[dict]:
         references = display(refs).float()
         result = train_texture(
             loaded,
-            HashGridField(),
+            HashGridField(HashGridConfig(ranges=settings.ranges)),
             references,
             refs_cams,
             light,
@@ -206,6 +230,7 @@ def run(settings: Settings) -> list[dict]:
                 seed=settings.seed,
                 lambda_fill=settings.fill,
                 pixel_fraction=settings.pixel_fraction,
+                specular=settings.specular,
             ),
             warmup=settings.iterations,
         )
@@ -229,7 +254,7 @@ def run(settings: Settings) -> list[dict]:
         row["reexport"] = masked_psnr(img["again_same"], img["truth_same"], img["truth_same"][..., 3])
         row["mae"] = map_errors(ours_maps, truth_maps)
         row["metallic_mae"] = metallic_errors(ours_maps, truth_maps)
-        ceiling = pack_render(loaded, truth, held, R, light, img["truth_same"], settings)
+        ceiling = pack_render(loaded, truth, held, R, light, img["truth_same"], settings, refs)
         alpha = img["truth_same"][..., 3]
         row["ceiling"] = masked_psnr(ceiling, img["truth_same"], alpha)
         metal = metal_pixels(loaded, truth, held, R)
@@ -252,7 +277,8 @@ def print_table(rows: list[dict], settings: Settings) -> None:
         f"{settings.resolution}^2; stage 2: {settings.iterations} iterations; maps {settings.texture}^2; "
         f"occlusion {'on' if settings.occlusion else 'off'}; jitter {settings.jitter_deg:g} deg, "
         f"{settings.pixel_jitter:g} px; fill {settings.fill:g}; seed {settings.seed}; "
-        f"{settings.pixel_fraction:g} of the pixels a step"
+        f"{settings.pixel_fraction:g} of the pixels a step; specular {settings.specular}; "
+        f"ranges {settings.ranges}"
     )
     print("masked PSNR (dB, display sRGB) against Cycles' render of the ground-truth GLB")
     print(

@@ -34,6 +34,7 @@ of the mesh given to :class:`ShadowMaps`.
 
 from __future__ import annotations
 
+import copy
 import math
 
 import torch
@@ -41,6 +42,7 @@ import torch.nn.functional as F
 
 from ..core.checks import check_range, check_same_device, check_shape
 from ..light.ggx import ggx_alpha
+from ..light.latlong import dir_to_latlong_uv, latlong_to_dir
 from .cameras import Cameras, look_at
 from .gbuffer import RenderMesh, Surface, surface
 from .raster import available_backends, rasterize
@@ -49,6 +51,12 @@ from .raster import available_backends, rasterize
 SPECULAR_LEVELS = (0.25, 0.5, 0.75, 1.0)
 DEFAULT_DIRECTIONS = 256
 DEFAULT_MAP_SIZE = 256
+NEAREST_TABLE_HEIGHT = 128
+
+
+def dot_rows(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """(M, 3) . (M, 3) -> (M,)."""
+    return (a * b).sum(-1)
 
 
 def sphere_directions(
@@ -123,6 +131,9 @@ class ShadowMaps:
             )
             depths.append(torch.where(vis.mask(), vis.depth, torch.full_like(vis.depth, math.inf)))
         self.depth = torch.cat(depths)  # (D, S, S), inf where the sky is seen
+        # The nearest of the D directions to any direction, by a lat-long table of 1.4 degree cells.
+        cells = latlong_to_dir(NEAREST_TABLE_HEIGHT, 2 * NEAREST_TABLE_HEIGHT, v.device, v.dtype)
+        self._nearest = (cells.reshape(-1, 3) @ self.directions.T).argmax(-1)  # (Ht * 2 Ht,)
 
     def visibility(self, points: torch.Tensor, normals: torch.Tensor) -> torch.Tensor:
         """(P, D) float32 in [0, 1]: how free the way from each point to the sky along each
@@ -142,6 +153,81 @@ class ShadowMaps:
         bias = self.texel * (1.0 + 2.0 * sin / cos.T.clamp(min=0.2))
         lit = self._filtered_test(xy, depth - bias)
         return (lit.T * (cos > 0)).to(torch.float32)
+
+    def nearest(self, dirs: torch.Tensor) -> torch.Tensor:
+        """(...) int64: which of the D directions lies nearest each of ``dirs`` (..., 3) (within a
+        table cell of 1.4 degrees, at most half the directions' spacing off)."""
+        uv = dir_to_latlong_uv(dirs)
+        h = NEAREST_TABLE_HEIGHT
+        col = (uv[..., 0] * 2 * h).long().clamp(0, 2 * h - 1)
+        row = (uv[..., 1] * h).long().clamp(0, h - 1)
+        return self._nearest[row * 2 * h + col]
+
+    def along(
+        self, points: torch.Tensor, normals: torch.Tensor, dirs: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """How free the way from each point along each of its K directions is, and what blocks it.
+
+        Each direction is tested in the map of the nearest of the D directions (so to about half
+        their spacing, 9 degrees at 256), with the bias and filtering of :meth:`visibility`.
+
+        Args:
+            points: (P, 3) surface points; normals: (P, 3) their unit normals (outwards);
+            dirs: (P, K, 3) unit directions from each point.
+
+        Returns:
+            ``(free, hit)``: (P, K) float32 in [0, 1] (0 below the point's horizon) and (P, K, 3)
+            the surface the map sees nearest the sky along the direction there: the blocking
+            point (the point itself where the map sees sky).
+        """
+        check_shape("points", points, ("P", 3))
+        check_shape("normals", normals, (points.shape[0], 3))
+        check_shape("dirs", dirs, (points.shape[0], "K", 3))
+        p, k = dirs.shape[:2]
+        idx = self.nearest(dirs).reshape(-1)  # (P K,)
+        d = self.directions[idx]
+        n = normals[:, None].expand(-1, k, -1).reshape(-1, 3)
+        cos = (n * d).sum(-1)
+        lifted = (points + normals * self.texel)[:, None].expand(-1, k, -1).reshape(-1, 1, 3)
+        cams = self.cameras[idx]
+        xy, depth = cams.project(lifted, self.size, self.size)  # (P K, 1, 2), (P K, 1)
+        xy, depth = xy[:, 0], depth[:, 0]
+        sin = (1.0 - cos.clamp(0.0, 1.0) ** 2).sqrt()
+        bias = self.texel * (1.0 + 2.0 * sin / cos.clamp(min=0.2))
+        free = (
+            self._filtered_pairs(idx, xy, depth - bias) * (cos > 0) * (dot_rows(n, dirs.reshape(-1, 3)) > 0)
+        )
+        # The blocking surface: the map's depth at the nearest texel, back along the map's ray.
+        s = self.size
+        col = xy[:, 0].floor().long().clamp(0, s - 1)
+        row = xy[:, 1].floor().long().clamp(0, s - 1)
+        z = self.depth.reshape(-1)[(idx * s + row) * s + col]
+        z = torch.where(torch.isfinite(z), z, depth)
+        f = cams.focal_px(s)
+        cam_point = torch.stack([(xy[:, 0] - 0.5 * s) * z / f, -(xy[:, 1] - 0.5 * s) * z / f, -z], -1)
+        rot, trans = cams.world_to_cam[:, :3, :3], cams.world_to_cam[:, :3, 3]
+        hit = ((cam_point - trans)[:, None, :] @ rot)[:, 0]  # R^T (x - t), rows as vectors
+        return free.reshape(p, k).to(torch.float32), hit.reshape(p, k, 3)
+
+    def _filtered_pairs(self, idx: torch.Tensor, xy: torch.Tensor, depth: torch.Tensor) -> torch.Tensor:
+        """(M,) bilinear mix of the four nearest texels' tests ``depth <= map`` in map ``idx``."""
+        s = self.size
+        g = xy - 0.5
+        x0, y0 = g[..., 0].floor(), g[..., 1].floor()
+        fx, fy = g[..., 0] - x0, g[..., 1] - y0
+        flat = self.depth.reshape(-1)
+        out = torch.zeros_like(depth)
+        for dx, dy, w in (
+            (0, 0, (1 - fx) * (1 - fy)),
+            (1, 0, fx * (1 - fy)),
+            (0, 1, (1 - fx) * fy),
+            (1, 1, fx * fy),
+        ):
+            x, y = (x0 + dx).long(), (y0 + dy).long()
+            inside = (x >= 0) & (x < s) & (y >= 0) & (y < s)
+            sky = flat[(idx * s + y.clamp(0, s - 1)) * s + x.clamp(0, s - 1)]
+            out = out + w * ((depth <= sky) | ~inside).to(depth.dtype)
+        return out
 
     def _filtered_test(self, xy: torch.Tensor, depth: torch.Tensor) -> torch.Tensor:
         """(D, P) bilinear mix of the four nearest texels' tests ``depth <= map``."""
@@ -246,15 +332,26 @@ class OccludedLight:
     def __init__(self, light, diffuse: torch.Tensor, specular: torch.Tensor) -> None:
         check_shape("specular", specular, (diffuse.shape[0], len(SPECULAR_LEVELS), 3))
         self.light, self.diffuse_ratio, self.specular_ratio = light, diffuse, specular
+        self.specular_shadows = True
 
     def radiance(self, dirs: torch.Tensor) -> torch.Tensor:
         return self.light.radiance(dirs)
+
+    def diffuse_only(self) -> OccludedLight:
+        """This light with shadows in ``diffuse`` only; ``specular`` is the open sky's (for
+        :func:`flashtex.render.sampled_specular.shade_sampled`, which finds the mesh in the way of
+        the specular lobe itself)."""
+        out = copy.copy(self)
+        out.specular_shadows = False
+        return out
 
     def diffuse(self, normals: torch.Tensor) -> torch.Tensor:
         return self.light.diffuse(normals) * self.diffuse_ratio
 
     def specular(self, dirs: torch.Tensor, roughness: torch.Tensor) -> torch.Tensor:
         """(P, 3) the light's prefiltered specular times the ratio at ``roughness`` (P, 1)."""
+        if not self.specular_shadows:
+            return self.light.specular(dirs, roughness)
         first, step, last = (
             SPECULAR_LEVELS[0],
             SPECULAR_LEVELS[1] - SPECULAR_LEVELS[0],
@@ -305,6 +402,7 @@ class ViewOcclusion:
             if surf is None:
                 surf = surface(mesh, self.cameras, self.size, self.size, backend)
             shadows = shadows if shadows is not None else ShadowMaps(mesh, backend=backend)
+            self.shadows = shadows
             m = surf.mask
             kd, ks = occlusion_factors(
                 shadows, surf.points[m], surf.normals[m], surf.view_dirs[m], light, indirect
@@ -312,6 +410,7 @@ class ViewOcclusion:
             maps = kd.new_ones(*m.shape, 3 + ks.shape[1] * 3)
             maps[m] = torch.cat([kd, ks.flatten(1)], 1)
         self.maps = maps  # (N, H, W, 3 + 3 L)
+        self.indirect = kd.new_zeros(3) if indirect is None else indirect.to(kd)
 
     def light_for(
         self, points: torch.Tensor, mask: torch.Tensor, views: torch.Tensor | None = None

@@ -109,6 +109,47 @@ class MeshRaycaster:
         return face, bary, points
 
 
+class RayBlocker:
+    """What blocks the way from surface points along given directions, by casting rays: the exact
+    answer to :meth:`flashtex.render.occlusion.ShadowMaps.along` (first hits, any direction), on
+    the CPU only (points on another device are refused).
+
+    Args:
+        v_pos: (V, 3) float vertex positions; t_pos_idx: (F, 3) indices.
+        offset: how far rays start off the surface along its normal (world units).
+    """
+
+    def __init__(self, v_pos, t_pos_idx, offset: float = 2e-3) -> None:
+        self.caster = MeshRaycaster.cached(v_pos, t_pos_idx)
+        self.offset = float(offset)
+
+    def along(
+        self, points: torch.Tensor, normals: torch.Tensor, dirs: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(free, hit)``: (P, K) float32, 1 where the ray from each point along each of its K
+        directions ``dirs`` (P, K, 3) escapes (0 below the point's horizon), and (P, K, 3) the
+        first surface it hits (the point itself where it escapes). Points and normals (P, 3)."""
+        check_shape("points", points, ("P", 3))
+        check_shape("normals", normals, (points.shape[0], 3))
+        check_shape("dirs", dirs, (points.shape[0], "K", 3))
+        if points.device.type != "cpu":
+            raise ValueError(f"RayBlocker casts rays on the CPU; got points on {points.device}")
+        p, k = dirs.shape[:2]
+        start = (points + normals * self.offset)[:, None].expand(p, k, 3).reshape(-1, 3).detach()
+        # A CPU-only path (blocker_for picks it for meshes on the CPU): these reads wait for nothing.
+        tri, ray, loc = self.caster._intersector.intersects_id(
+            start.double().numpy(), dirs.reshape(-1, 3).detach().double().numpy(),
+            multiple_hits=False, return_locations=True,
+        )  # fmt: skip
+        ray = torch.from_numpy(ray)
+        free = torch.ones(p * k, dtype=torch.float32, device=points.device)
+        free[ray] = 0.0
+        hit = start.clone()
+        hit[ray] = torch.from_numpy(loc).to(hit.dtype)
+        above = ((normals[:, None] * dirs).sum(-1) > 0).reshape(-1)
+        return (free * above).reshape(p, k), hit.reshape(p, k, 3)
+
+
 def _fingerprint(v_pos: np.ndarray, t_pos_idx: np.ndarray) -> tuple:
     digest = hashlib.blake2b(digest_size=16)
     digest.update(v_pos.tobytes())

@@ -8,6 +8,7 @@ brute force. Tests and benchmarks use them to measure the split sum; no run does
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import torch
 
@@ -116,6 +117,7 @@ def shade_monte_carlo(
     chunk: int = 64,
     env_height: int = 128,
     diffuse_weight: str = "fresnel",
+    incoming: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None,
 ) -> torch.Tensor:
     """Ground truth for :func:`shade`: a Monte Carlo integral of ``brdf_ggx * light.radiance * n.l``
     (glTF's BRDF with the diffuse weighted by ``1 - F(v.h)`` per sample, plus the multiple-scattering
@@ -138,6 +140,11 @@ def shade_monte_carlo(
         env_height: rows of the grid the light samples are drawn from.
         diffuse_weight: the dielectric's diffuse weighting of :func:`brdf_ggx`: ``"fresnel"``
             (glTF's ``1 - F(v.h)`` per sample) or ``"energy"`` (what :func:`shade` uses).
+        incoming: the radiance arriving along each sample instead of ``light.radiance``:
+            ``incoming(index, dirs)`` with ``index`` (P,) int64 the points' positions in the
+            flattened inputs and ``dirs`` (P, S, 3) -> (P, S, 3) linear; e.g. a ray caster that
+            returns the sky where a ray escapes and the mesh where it hits (shadows and
+            interreflection). The light is still sampled where ``light.radiance`` is bright.
 
     Returns:
         (..., 3) linear radiance (the broadcast shape), without gradients.
@@ -192,7 +199,11 @@ def shade_monte_carlo(
             p_all = n_brdf * (p_cos + p_ggx) + n_env * env.pdf(lights)
             f = brdf_ggx(n, v, lights, alb, met, rough, diffuse_weight=diffuse_weight)
             weight = n_dot_l.clamp(min=0.0) / p_all.clamp(min=1e-30)
-            out.append((f * light.radiance(lights) * weight).sum(dim=1))
+            if incoming is None:
+                arriving = light.radiance(lights)
+            else:
+                arriving = incoming(torch.arange(start, start + count, device=n.device), lights)
+            out.append((f * arriving * weight).sum(dim=1))
     return torch.cat(out).reshape(*lead, 3)
 
 

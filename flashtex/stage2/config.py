@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import torch
 
+SPECULAR_MODELS = ("split_sum", "sampled")
+
 
 @dataclass(frozen=True)
 class OptimizeConfig:
@@ -44,6 +46,12 @@ class OptimizeConfig:
     # (flashtex.stage2.pixel_tiles): 1 shades every pixel. Below 1 a step costs about that share,
     # which is what makes a CPU run fast; on a GPU every pixel costs little (auto_pixel_fraction).
     pixel_fraction: float = 1.0
+    # The reconstruction's specular (flashtex.render.sampled_specular): "split_sum", one lookup of
+    # the sky along the mirror direction, or "sampled", which also finds the mesh in the way of
+    # each pixel's lobe by specular_samples samples a step and lights those directions with what
+    # the reference views see there: the reflections of one part in another, which metals show.
+    specular: str = "split_sum"
+    specular_samples: int = 4
     reg_offset: float = 0.01
     reg_points: int = 16384
     seed: int = 0
@@ -60,6 +68,10 @@ class OptimizeConfig:
             raise ValueError(f"lambda_fill must be >= 0. Got {self.lambda_fill}")
         if not 0 < self.pixel_fraction <= 1:
             raise ValueError(f"pixel_fraction must be in (0, 1]. Got {self.pixel_fraction}")
+        if self.specular not in SPECULAR_MODELS:
+            raise ValueError(f"specular must be one of {list(SPECULAR_MODELS)}. Got {self.specular!r}")
+        if not 1 <= self.specular_samples <= 64:
+            raise ValueError(f"specular_samples must be in [1, 64]. Got {self.specular_samples}")
         if not 0 <= self.pixel_jitter <= 4:
             raise ValueError(f"pixel_jitter must be in [0, 4] pixels. Got {self.pixel_jitter}")
 

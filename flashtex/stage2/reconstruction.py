@@ -14,14 +14,16 @@ from collections.abc import Callable
 import torch
 import torch.nn.functional as F
 
-from ..core.checks import check_shape
+from ..core import draws
+from ..core.checks import check_choice, check_shape
 from ..core.color import linear_to_display, srgb_to_linear_torch
 from ..core.devices import concrete
 from ..render.cameras import Cameras, jittered
 from ..render.gbuffer import Surface, surface
-from ..render.occlusion import ViewOcclusion
+from ..render.occlusion import ShadowMaps, ViewOcclusion
+from ..render.sampled_specular import SampledSpecular, ViewRadiance, blocker_for
 from ..render.shading import perturb_normal, shade
-from .config import OptimizeConfig
+from .config import SPECULAR_MODELS, OptimizeConfig
 from .context import StepContext
 from .pixel_tiles import PixelTiles
 
@@ -31,9 +33,21 @@ _log = logging.getLogger("flashtex")
 
 
 def render_field(
-    field: Callable, surf: Surface, light, use_bump: bool = True
+    field: Callable,
+    surf: Surface,
+    light,
+    use_bump: bool = True,
+    specular: SampledSpecular | None = None,
+    shift: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """Shade the field at the visible pixels of ``surf``.
+
+    Args:
+        field, surf, light: the material field, what the pixels see, the light (the environment
+            or an :class:`~flashtex.render.occlusion.OccludedLight` for them).
+        use_bump: apply the field's normal map.
+        specular: the mesh in the way of the specular (``OptimizeConfig.specular="sampled"``),
+            with ``shift`` (2,) the step's random shift of its samples; None: the split sum.
 
     Returns:
         (M, 3) linear radiance of the M covered pixels (in ``surf.mask`` order) and the field's
@@ -44,9 +58,11 @@ def render_field(
     n = surf.normals[surf.mask]
     if use_bump and surf.tangents is not None:
         n = perturb_normal(n, surf.tangents[surf.mask], material["normal"])
-    rgb = shade(
-        n, surf.view_dirs[surf.mask], material["albedo"], material["metallic"], material["roughness"], light
-    )
+    view = surf.view_dirs[surf.mask]
+    if specular is not None:
+        rgb = specular.shade(pts, surf.normals[surf.mask], n, view, material, light, shift)
+    else:
+        rgb = shade(n, view, material["albedo"], material["metallic"], material["roughness"], light)
     return rgb, material
 
 
@@ -74,6 +90,9 @@ class ReconstructionTerm:
             or a camera's references are.
         pixel_fraction: the share of the views' pixels a step shades, in (0, 1]: below 1, random
             tiles (:class:`~flashtex.stage2.pixel_tiles.PixelTiles`); 1, every pixel.
+        specular, specular_samples: ``"split_sum"``, or ``"sampled"``: the mesh in the way of each
+            pixel's specular lobe, found by that many samples a step
+            (:class:`~flashtex.render.sampled_specular.SampledSpecular`).
 
     The defaults are :class:`~flashtex.stage2.config.OptimizeConfig`'s (:meth:`from_config`).
     """
@@ -94,6 +113,8 @@ class ReconstructionTerm:
             pixel_jitter=config.pixel_jitter,
             occlusion=config.occlusion,
             pixel_fraction=config.pixel_fraction,
+            specular=config.specular,
+            specular_samples=config.specular_samples,
         )
 
     def __init__(
@@ -107,6 +128,8 @@ class ReconstructionTerm:
         pixel_jitter: float = _D.pixel_jitter,
         occlusion: bool = _D.occlusion,
         pixel_fraction: float = _D.pixel_fraction,
+        specular: str = _D.specular,
+        specular_samples: int = _D.specular_samples,
     ) -> None:
         check_shape("references", references, ("N", "H", "W", 3))
         if references.shape[0] != len(cameras):
@@ -128,6 +151,9 @@ class ReconstructionTerm:
         self.pixel_fraction = float(pixel_fraction)
         self._tiles: dict[tuple[int, torch.device], tuple[PixelTiles, torch.Tensor, torch.Tensor]] = {}
         self.last_render: torch.Tensor | None = None
+        check_choice("specular", specular, SPECULAR_MODELS)
+        self.specular, self.specular_samples = specular, int(specular_samples)
+        self._sampled: dict[tuple[int, torch.device], SampledSpecular] = {}
 
     def target(self, res: int, device: torch.device | str = "cpu") -> torch.Tensor:
         """(N, res, res, 3) the references at the render size, on ``device`` (cached)."""
@@ -158,6 +184,29 @@ class ReconstructionTerm:
             )
             _log.info("shadows at %d reference views measured in %.1f s", len(cams), time.perf_counter() - t0)
         return self._occlusion[key]
+
+    def sampled_specular(self, ctx: StepContext) -> SampledSpecular:
+        """The mesh in the way of the specular (``specular="sampled"``), made on first use: rays
+        (Embree, on the CPU) or the shadow maps, and what the unjittered reference views see as
+        the radiance of the parts that block the sky (the mean of the views where none does)."""
+        cfg = ctx.config
+        key = (cfg.resolution, ctx.mesh.device)
+        if key not in self._sampled:
+            target = self.target(cfg.resolution, ctx.mesh.device)
+            cams = self.cameras.to(ctx.mesh.device)
+            with torch.no_grad():
+                surf = surface(ctx.mesh, cams, cfg.resolution, cfg.resolution, cfg.backend)
+                linear = srgb_to_linear_torch(target)
+                fallback = linear[surf.mask].mean(0)
+            if self.use_occlusion:
+                blocker = blocker_for(ctx.mesh, lambda: self.occlusion(ctx).shadows)
+            else:
+                blocker = blocker_for(ctx.mesh, lambda: ShadowMaps(ctx.mesh, backend=cfg.backend))
+            views = ViewRadiance(cams, surf.vis.depth, linear, fallback)
+            self._sampled[key] = SampledSpecular(self.light, blocker, views, self.specular_samples)
+            _log.info("specular: %d lobe samples a pixel a step, blocked by %s", self.specular_samples,
+                      type(blocker).__name__)  # fmt: skip
+        return self._sampled[key]
 
     def tiles(self, ctx: StepContext) -> tuple[PixelTiles, torch.Tensor, torch.Tensor]:
         """The pixel sampler of this resolution and device, and the (N H W + 1, 3) flat target
@@ -204,7 +253,11 @@ class ReconstructionTerm:
 
     def _render(self, ctx: StepContext, surf: Surface, light) -> torch.Tensor:
         """(B, H, W, 3) display-sRGB render of the field on ``surf``, black where nothing is."""
-        rgb, _ = render_field(ctx.field, surf, light)
+        specular = shift = None
+        if self.specular == "sampled":
+            specular = self.sampled_specular(ctx)
+            shift = draws.rand((2,), ctx.generator, surf.points.device)
+        rgb, _ = render_field(ctx.field, surf, light, specular=specular, shift=shift)
         image = rgb.new_zeros(*surf.mask.shape, 3)
         return image.masked_scatter(surf.mask[..., None].expand_as(image), linear_to_display(rgb))
 
