@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from comfy_api.latest import io
 
-from ..flashtex.stage2.config import OptimizeConfig
+from ..flashtex.stage2.config import SPECULAR_MODELS, OptimizeConfig
 from ._common import CATEGORY, STAGE2_SETTINGS
 from ._inputs import finite_numbers
 from ._stage2 import PIXELS_PER_STEP, WARMUP, Stage2Settings
@@ -73,6 +73,16 @@ class Stage2SettingsNode(io.ComfyNode):
                     tooltip="Share of the reference views' pixels a step shades, in random tiles (every "
                     "pixel is fitted over the run). auto: a quarter on the CPU, where a step then costs "
                     "about a quarter; all on a GPU, where every pixel costs little.",
+                ),
+                io.Combo.Input(
+                    "specular",
+                    options=list(SPECULAR_MODELS),
+                    default=D.specular,
+                    optional=True,  # graphs saved before it was added still validate
+                    tooltip="The reconstruction's specular. split_sum: the sky along the mirror direction. "
+                    "sampled: also the parts of the mesh each pixel's reflection sees, lit as the reference "
+                    "views show them (metals reflect their neighbours); for renders or photos, with "
+                    "occlusion on. The reference-images workflow uses it.",
                 ),
                 io.Int.Input(
                     "warmup",

@@ -74,6 +74,7 @@ def stage2_step(scene, kind: str, field: HashGridField) -> torch.Tensor:
     config = OptimizeConfig(
         resolution=RES, occlusion="occluded" in kind, pixel_fraction=0.25 if tiled else 1.0,
         jitter_deg=1.0 if "orbit" in kind else 0.0 if tiled else OptimizeConfig.jitter_deg,
+        specular="sampled" if "sampled" in kind else "split_sum",
     )  # fmt: skip
     ctx = StepContext(60, field, rm, config, torch.Generator().manual_seed(1))
     if kind.startswith("recon"):
@@ -99,6 +100,10 @@ WORK = {
     "occluded reconstruction step": lambda s, f: stage2_step(s, "recon, occluded", f),
     "tiled occluded reconstruction step": lambda s, f: stage2_step(s, "recon, tiled, occluded", f),
     "tiled reconstruction step with orbit jitter": lambda s, f: stage2_step(s, "recon, tiled, orbit", f),
+    # The sampled specular builds its blocker (rays or shadow maps) and the views' radiance.
+    "tiled occluded reconstruction step, sampled specular": lambda s, f: stage2_step(
+        s, "recon, tiled, occluded, sampled", f
+    ),
     "SDS step": lambda s, f: stage2_step(s, "sds", f),
     "bake": lambda s, f: bake(s),
     "light-condition render": lambda s, f: condition_render(s),
@@ -168,11 +173,17 @@ class HostSyncs(TorchFunctionMode):
         return f"{path}:{frame.f_code.co_name}"
 
 
-def syncs_of_a_run(scene, device: torch.device, iterations: int, pixel_fraction: float = 1.0) -> Counter:
+def syncs_of_a_run(
+    scene, device: torch.device, iterations: int, pixel_fraction: float = 1.0, specular: str = "split_sum"
+) -> Counter:
     mesh, rm, light, cams, refs = scene
     rm, light = rm.to(device), light.to(device)
     counter = HostSyncs(device)
-    config = OptimizeConfig(iterations=iterations, resolution=RES, pixel_fraction=pixel_fraction)
+    sampled = specular == "sampled"  # with shadows and exact views, as the reference-images workflow
+    config = OptimizeConfig(
+        iterations=iterations, resolution=RES, pixel_fraction=pixel_fraction, specular=specular,
+        occlusion=sampled, jitter_deg=0.0 if sampled else OptimizeConfig.jitter_deg,
+    )  # fmt: skip
     with counter:
         train_texture(
             rm, small_field(), refs, cams, light, config,
@@ -194,20 +205,38 @@ FILL_SETUP = 2 * 4 + 4
 # 4 bounds each) and each view's visibility at up to 16 sub-pixel shifts, rasterised when first
 # drawn (2 reads a view).
 TILES_SETUP = 2 * 4 + 4 * 4 + 2 * 4 * 16
+# Once a run, the sampled specular and the shadows it needs: a render at the 4 views (2 x 4), the
+# views' mean radiance, the shadow ratios' coverage and the blocker's size.
+SAMPLED_SETUP = 2 * 4 + 2 * 4 + 4
+# Exact rays (Embree) run on the CPU only: their two array hand-overs a step wait for nothing,
+# and on a GPU the shadow maps answer instead (the "shadow maps" case: no read at all).
+RAYS_ON_THE_CPU = "flashtex/render/raster_embree.py:along"
 
 
-@pytest.mark.parametrize("pixel_fraction", [1.0, 0.25], ids=["every pixel", "random tiles"])
-def test_host_reads_per_step_stay_within_the_budget(scene, device, pixel_fraction):
-    short = syncs_of_a_run(scene, device, 10, pixel_fraction)
-    long = syncs_of_a_run(scene, device, 20, pixel_fraction)
+@pytest.mark.parametrize(
+    "pixel_fraction, specular",
+    [(1.0, "split_sum"), (0.25, "split_sum"), (0.25, "sampled"), (0.25, "sampled, shadow maps")],
+    ids=["every pixel", "random tiles", "sampled specular", "sampled specular, shadow maps"],
+)
+def test_host_reads_per_step_stay_within_the_budget(scene, device, pixel_fraction, specular, monkeypatch):
+    if specular.endswith("shadow maps"):
+        import flashtex.stage2.reconstruction as reconstruction
+
+        monkeypatch.setattr(reconstruction, "blocker_for", lambda mesh, maps: maps())
+        specular = "sampled"
+    short = syncs_of_a_run(scene, device, 10, pixel_fraction, specular)
+    long = syncs_of_a_run(scene, device, 20, pixel_fraction, specular)
     per_step = {site: (long[site] - short[site]) / 10 for site in long | short}
     per_step = {site: n for site, n in per_step.items() if n}
+    rays = per_step.pop(RAYS_ON_THE_CPU, 0)
+    assert rays <= 2 and (rays == 0 or device.type == "cpu"), rays
     assert set(per_step) <= PER_STEP_SITES, per_step
     assert sum(per_step.values()) <= PER_STEP_BUDGET, per_step
     # The set-up reads once per run (mesh check, sampler weights, loss record, the fill's
     # pairing), not per step.
     tiles = TILES_SETUP if pixel_fraction < 1 else 0
-    assert sum(short.values()) <= 10 * PER_STEP_BUDGET + 10 + FILL_SETUP + tiles, short
+    sampled = SAMPLED_SETUP + 10 * rays if specular == "sampled" else 0
+    assert sum(short.values()) <= 10 * PER_STEP_BUDGET + 10 + FILL_SETUP + tiles + sampled, short
 
 
 def test_the_budget_catches_a_per_step_read(scene, monkeypatch):
@@ -220,7 +249,9 @@ def test_the_budget_catches_a_per_step_read(scene, monkeypatch):
 
     monkeypatch.setattr(AlbedoSmoothnessTerm, "__call__", planted)
     with pytest.raises(AssertionError, match="test_device.py:planted"):
-        test_host_reads_per_step_stay_within_the_budget(scene, torch.device("cpu"), 1.0)
+        test_host_reads_per_step_stay_within_the_budget(
+            scene, torch.device("cpu"), 1.0, "split_sum", monkeypatch
+        )
 
 
 def test_a_run_on_the_device_matches_the_cpu_run(scene, device):
