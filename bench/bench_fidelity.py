@@ -97,8 +97,9 @@ def main() -> None:
     ap.add_argument(
         "--specular",
         choices=SPECULAR_MODELS,
-        default="sampled",
-        help="--blender: stage 2's specular (the reference-images workflow: sampled, the mesh in the lobe)",
+        default="split_sum",
+        help="--blender: stage 2's specular (the reference-images workflow: split_sum; sampled: the mesh "
+        "in the lobe)",
     )
     ap.add_argument(
         "--ranges",

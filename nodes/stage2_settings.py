@@ -80,9 +80,9 @@ class Stage2SettingsNode(io.ComfyNode):
                     default=D.specular,
                     optional=True,  # graphs saved before it was added still validate
                     tooltip="The reconstruction's specular. split_sum: the sky along the mirror direction. "
-                    "sampled: also the parts of the mesh each pixel's reflection sees, lit as the reference "
-                    "views show them (metals reflect their neighbours); for renders or photos, with "
-                    "occlusion on. The reference-images workflow uses it.",
+                    "sampled (experimental): also the parts of the mesh each pixel's reflection sees, lit as "
+                    "the reference views show them; it renders metal next to other parts closer to a path "
+                    "tracer, but fits metals worse so far (docs/benchmarks.md, Metals).",
                 ),
                 io.Int.Input(
                     "warmup",

@@ -327,7 +327,7 @@ WORKFLOWS = {
             "8": ("FlashTexHashGridTexture", {"ranges": "gltf"}, None),
             "9": (
                 "FlashTexStage2Settings",
-                {"occlusion": True, "jitter_deg": 0.0, "specular": "sampled"},
+                {"occlusion": True, "jitter_deg": 0.0},
                 None,
             ),
             "10": (

@@ -236,15 +236,25 @@ class SampledSpecular:
             light: the diffuse light (the environment, or an
                 :class:`~flashtex.render.occlusion.OccludedLight`, whose specular ratios are
                 left out: the samples find the mesh in the lobe themselves).
-            shift: (2,) the step's random shift in [0, 1) (:func:`sample_points`).
+            shift: (2,) the step's random shift in [0, 1) (:func:`sample_points`), or (S, 2):
+                S independent estimates, each from ``samples / S`` of the samples (at least one).
+
+        Returns:
+            (P, 3), or (S, P, 3) for S shifts.
         """
-        xi = sample_points(points.shape[0], self.samples, shift.to(points))
         blocking = mesh_blocking(self.light, self.blocker, points, surface_normal, self.mesh_radiance)
         diffuse_light = light.diffuse_only() if hasattr(light, "diffuse_only") else light
         m = material
-        return shade_sampled(
-            normal, view_dir, m["albedo"], m["metallic"], m["roughness"], diffuse_light, xi, blocking
-        )
+        shifts = shift.to(points).reshape(-1, 2)
+        each = max(1, self.samples // len(shifts))
+        out = torch.stack([
+            shade_sampled(
+                normal, view_dir, m["albedo"], m["metallic"], m["roughness"], diffuse_light,
+                sample_points(points.shape[0], each, s), blocking,
+            )
+            for s in shifts
+        ])  # fmt: skip
+        return out if shift.dim() == 2 else out[0]
 
 
 def blocker_for(mesh, shadows_factory: Callable[[], object]):

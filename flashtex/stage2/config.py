@@ -51,7 +51,7 @@ class OptimizeConfig:
     # each pixel's lobe by specular_samples samples a step and lights those directions with what
     # the reference views see there: the reflections of one part in another, which metals show.
     specular: str = "split_sum"
-    specular_samples: int = 4
+    specular_samples: int = 8  # in two independent halves (the reconstruction's unbiased L2)
     reg_offset: float = 0.01
     reg_points: int = 16384
     seed: int = 0

@@ -233,9 +233,9 @@ class ReconstructionTerm:
         light = self.light
         if self.use_occlusion:
             light = self.occlusion(ctx).light_for(surf.points, surf.mask)
-        image = self._render(ctx, surf, light)
+        image, second = self._render(ctx, surf, light)
         self.last_render = image.detach()
-        return self._loss(image, self.target(cfg.resolution, image.device), surf.mask)
+        return self._loss(image, self.target(cfg.resolution, image.device), surf.mask, second)
 
     def _tiled(self, ctx: StepContext) -> torch.Tensor:
         """The loss on this step's random tiles; the preview is a canvas the tiles are painted on."""
@@ -244,27 +244,50 @@ class ReconstructionTerm:
         light = self.light
         if self.use_occlusion:
             light = self.occlusion(ctx).light_for(batch.surf.points, batch.surf.mask, batch.views)
-        image = self._render(ctx, batch.surf, light)
+        image, second = self._render(ctx, batch.surf, light)
         with torch.no_grad():
             batch.put(canvas, image)
         n, r = len(self.cameras), ctx.config.resolution
         self.last_render = canvas[:-1].reshape(n, r, r, 3)
-        return self._loss(image, batch.gather(target), batch.surf.mask)
+        return self._loss(image, batch.gather(target), batch.surf.mask, second)
 
-    def _render(self, ctx: StepContext, surf: Surface, light) -> torch.Tensor:
-        """(B, H, W, 3) display-sRGB render of the field on ``surf``, black where nothing is."""
-        specular = shift = None
-        if self.specular == "sampled":
-            specular = self.sampled_specular(ctx)
-            shift = draws.rand((2,), ctx.generator, surf.points.device)
-        rgb, _ = render_field(ctx.field, surf, light, specular=specular, shift=shift)
+    def _render(self, ctx: StepContext, surf: Surface, light) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """(B, H, W, 3) display-sRGB render of the field on ``surf``, black where nothing is, and
+        with the sampled specular a second, independent render (None with the split sum).
+
+        The sampled specular is a random estimate, and the mean square of a random image against
+        the target is the square of its bias plus its variance: fitted as it is, the field would
+        learn to be less noisy (less metal) rather than right. Two estimates from independent
+        halves of the samples give ``(a - t)(b - t)``, whose mean is the square of the bias alone.
+        """
+        if self.specular != "sampled":
+            rgb, _ = render_field(ctx.field, surf, light)
+            return self._image(surf, rgb), None
+        specular = self.sampled_specular(ctx)
+        shifts = draws.rand((2, 2), ctx.generator, surf.points.device)
+        rgb, _ = render_field(ctx.field, surf, light, specular=specular, shift=shifts)
+        a, b = (self._image(surf, x) for x in rgb)
+        return 0.5 * (a + b), (a, b)
+
+    @staticmethod
+    def _image(surf: Surface, rgb: torch.Tensor) -> torch.Tensor:
         image = rgb.new_zeros(*surf.mask.shape, 3)
         return image.masked_scatter(surf.mask[..., None].expand_as(image), linear_to_display(rgb))
 
-    def _loss(self, image: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """weight * (L2 + ssim_weight * (1 - SSIM)) over the ``mask`` pixels; 0 when there are none."""
+    def _loss(
+        self,
+        image: torch.Tensor,
+        target: torch.Tensor,
+        mask: torch.Tensor,
+        pair: tuple[torch.Tensor, torch.Tensor] | None = None,
+    ) -> torch.Tensor:
+        """weight * (L2 + ssim_weight * (1 - SSIM)) over the ``mask`` pixels; 0 when there are none.
+        With ``pair`` (two independent renders whose mean is ``image``) the L2 is ``(a - t)(b - t)``."""
         m = mask[..., None].to(image.dtype)
-        l2 = (((image - target) ** 2) * m).sum() / (3.0 * m.sum()).clamp(min=1.0)
+        if pair is None:
+            l2 = (((image - target) ** 2) * m).sum() / (3.0 * m.sum()).clamp(min=1.0)
+        else:
+            l2 = (((pair[0] - target) * (pair[1] - target)) * m).sum() / (3.0 * m.sum()).clamp(min=1.0)
         loss = l2
         if self.ssim_weight > 0:
             loss = loss + self.ssim_weight * masked_ssim_loss(image, target, mask)

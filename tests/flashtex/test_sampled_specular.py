@@ -196,3 +196,25 @@ def test_mesh_blocking_is_zero_where_the_sky_is_free(wall_and_plate):
         towards_wall, torch.full((1, 1, 1), 0.3)
     )
     torch.testing.assert_close(change, torch.full((1, 1, 3), 0.7), atol=1e-3, rtol=0)
+
+
+def test_two_independent_estimates_leave_the_noise_out_of_the_loss():
+    """The mean of (a - t)(b - t) over independent noisy renders is the squared bias alone; the
+    mean of (x - t)^2 adds the variance, which a fit would trade accuracy for."""
+    from flashtex.stage2.reconstruction import ReconstructionTerm
+
+    term = ReconstructionTerm(
+        torch.zeros(1, 8, 8, 3), canonical_cameras()[:1], None, weight=1.0, ssim_weight=0.0
+    )
+    g = torch.Generator().manual_seed(0)
+    target, mask = torch.full((1, 8, 8, 3), 0.5), torch.ones(1, 8, 8, dtype=torch.bool)
+    bias, noise = 0.1, 0.2
+    pair_losses, square_losses = [], []
+    for _ in range(400):
+        a, b = (target + bias + noise * torch.randn(target.shape, generator=g) for _ in range(2))
+        pair_losses.append(float(term._loss(0.5 * (a + b), target, mask, (a, b))))
+        square_losses.append(float(term._loss(a, target, mask)))
+    assert np.mean(pair_losses) == pytest.approx(bias**2, rel=0.05)
+    assert np.mean(square_losses) == pytest.approx(bias**2 + noise**2, rel=0.05)
+    same = target + bias
+    assert float(term._loss(same, target, mask, (same, same))) == pytest.approx(bias**2)
