@@ -8,8 +8,9 @@ the same material with, in turn:
 1. ``split sum``: :func:`flashtex.render.shading.shade`, nothing of the mesh in the way;
 2. ``split sum + shadow ratios``: what stage 2 trains with today (``occlusion`` on: the ratios of
    :mod:`flashtex.render.occlusion`, blocked directions seeing the mean radiance of the views);
-3. ``sampled specular + shadow maps``: the forward model of ``OptimizeConfig.specular="sampled"``
-   (averaged over many draws, so what its mean converges to);
+3. ``sampled specular``: the forward model of ``OptimizeConfig.specular="sampled"``, with exact
+   rays (Embree, what the CPU uses) and with the shadow maps (what a GPU uses), averaged over many
+   draws (what its mean converges to);
 4. ``Monte Carlo``: the same BRDF integrated by brute force against the same environment
    (:func:`flashtex.render.shading_reference.shade_monte_carlo`): the split sum made exact;
 5. ``+ visibility``: rays cast against the mesh (Embree), a blocked ray sees black: shadows and
@@ -51,7 +52,7 @@ from flashtex.render.cameras import canonical_cameras  # noqa: E402
 from flashtex.render.gbuffer import RenderMesh, surface  # noqa: E402
 from flashtex.render.occlusion import ViewOcclusion  # noqa: E402
 from flashtex.render.raster_embree import MeshRaycaster  # noqa: E402
-from flashtex.render.sampled_specular import ViewRadiance, mesh_blocking, sample_points, shade_sampled  # noqa: E402
+from flashtex.render.sampled_specular import SampledSpecular, ViewRadiance, blocker_for  # noqa: E402
 from flashtex.render.shading import shade  # noqa: E402
 from flashtex.render.shading_reference import shade_monte_carlo  # noqa: E402
 from flashtex.render.visibility import Visibility, interpolate  # noqa: E402
@@ -155,30 +156,20 @@ def main() -> None:
         shade(nrm, view, *args_m, occluded),
         time.perf_counter() - t,
     )
-    t = time.perf_counter()
     views = ViewRadiance(cams, surf.vis.depth, cycles[..., :3].float(), indirect)
-    blocking = mesh_blocking(light, shadows.shadows, pts, nrm, views)
     diffuse_lit = occluded.diffuse_only()
     draws = args.sampled_draws
-    mean = 0
-    for i in range(draws):
-        shift = torch.tensor([(i + 0.5) / draws, (i * 0.6180339887) % 1.0])
-        xi = sample_points(len(pts), args.lobe_samples, shift)
-        mean = mean + shade_sampled(nrm, view, *args_m, diffuse_lit, xi, blocking) / draws
-    row(
-        f"sampled mesh in the lobe ({args.lobe_samples} samples, mean of {draws} draws)",
-        mean,
-        time.perf_counter() - t,
-    )
-    one = shade_sampled(
-        nrm,
-        view,
-        *args_m,
-        diffuse_lit,
-        sample_points(len(pts), args.lobe_samples, torch.tensor([0.3, 0.6])),
-        blocking,
-    )
-    row("  the same, one draw", one, 0.0)
+    for label, blocker in (
+        ("rays", blocker_for(rm, lambda: shadows.shadows)),
+        ("shadow maps", shadows.shadows),
+    ):
+        t = time.perf_counter()
+        specular = SampledSpecular(light, blocker, views, args.lobe_samples)
+        mean = 0
+        for i in range(draws):
+            shift = torch.tensor([(i + 0.5) / draws, (i * 0.6180339887) % 1.0])
+            mean = mean + specular.shade(pts, nrm, nrm, view, mat, diffuse_lit, shift) / draws
+        row(f"sampled specular, {label} (mean of {draws})", mean, time.perf_counter() - t)
     for name, incoming in (
         ()
         if args.rows == "sampled"

@@ -44,7 +44,9 @@ from .shading import DIELECTRIC_F0, MIN_N_DOT_V, dot, specular_energy
 
 DEFAULT_SAMPLES = 8
 FILTER_SCALE = 0.5  # the samples' sky is prefiltered at half the roughness
-_R2 = (0.7548776662466927, 0.5698402909980532)  # Roberts' R2 sequence: 1 / phi_2 and 1 / phi_2^2
+# Roberts' R2 sequence, 1 / phi_2 and 1 / phi_2^2, as 32-bit fixed point: i * c mod 2^32 is exact in
+# int64 on every device (MPS has no float64) for the index range a step shades.
+_R2 = (3242174889, 2447445414)
 
 Blocking = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 
@@ -61,8 +63,8 @@ def sample_points(count: int, samples: int, shift: torch.Tensor) -> torch.Tensor
     check_range("samples", samples, 1, 256)
     device, dtype = shift.device, shift.dtype
     base = hammersley(samples, dtype=dtype, device=device)  # (K, 2)
-    i = torch.arange(count, device=device, dtype=torch.float64)
-    offset = torch.stack([torch.remainder(i * _R2[0], 1.0), torch.remainder(i * _R2[1], 1.0)], -1).to(dtype)
+    i = torch.arange(count, device=device, dtype=torch.int64)
+    offset = torch.stack([(i * c) % (1 << 32) for c in _R2], -1).to(dtype) / float(1 << 32)
     return torch.remainder(base[None] + offset[:, None] + shift, 1.0)
 
 
