@@ -104,8 +104,8 @@ def main() -> None:
     ap.add_argument(
         "--ranges",
         choices=tuple(RANGE_PRESETS),
-        default="gltf",
-        help="--blender: the field's output ranges (the reference-images workflow: gltf)",
+        default="paper",
+        help="--blender: the field's output ranges (the reference-images workflow: paper)",
     )
     args = ap.parse_args()
     if args.blender:

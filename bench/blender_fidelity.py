@@ -76,8 +76,8 @@ class Settings:
     seed: int = 0  # OptimizeConfig.seed
     fill: float = 10.0  # OptimizeConfig.lambda_fill
     pixel_fraction: float = 0.25  # OptimizeConfig.pixel_fraction: what the workflow uses on the CPU
-    specular: str = "split_sum"  # OptimizeConfig.specular (the reference-images workflow: sampled)
-    ranges: str = "paper"  # HashGridConfig.ranges (the reference-images workflow: gltf)
+    specular: str = "split_sum"  # OptimizeConfig.specular (the reference-images workflow's)
+    ranges: str = "paper"  # HashGridConfig.ranges (the reference-images workflow's)
 
 
 def write_exr(path: Path, image: np.ndarray) -> None:

@@ -324,7 +324,7 @@ WORKFLOWS = {
             ),
             "6": ("LoadImage", {"image": "reference_sheet.png"}, "Your reference sheet (2x2)"),
             "7": ("FlashTexGridSplit", {"image": ["6", 0]}, "Your views (connect to reference_views)"),
-            "8": ("FlashTexHashGridTexture", {"ranges": "gltf"}, None),
+            "8": ("FlashTexHashGridTexture", {}, None),
             "9": (
                 "FlashTexStage2Settings",
                 {"occlusion": True, "jitter_deg": 0.0},

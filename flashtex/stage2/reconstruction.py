@@ -251,9 +251,12 @@ class ReconstructionTerm:
         self.last_render = canvas[:-1].reshape(n, r, r, 3)
         return self._loss(image, batch.gather(target), batch.surf.mask, second)
 
-    def _render(self, ctx: StepContext, surf: Surface, light) -> tuple[torch.Tensor, torch.Tensor | None]:
+    def _render(
+        self, ctx: StepContext, surf: Surface, light
+    ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor] | None]:
         """(B, H, W, 3) display-sRGB render of the field on ``surf``, black where nothing is, and
-        with the sampled specular a second, independent render (None with the split sum).
+        with the sampled specular the two independent renders it is the mean of (None with the
+        split sum).
 
         The sampled specular is a random estimate, and the mean square of a random image against
         the target is the square of its bias plus its variance: fitted as it is, the field would
