@@ -272,7 +272,7 @@ def _plant_ui(ui: dict, defect: str) -> None:
 
 
 UI_DEFECTS = {
-    "no control value": "8 widgets_values, expected 9",
+    "no control value": "9 widgets_values, expected 10",  # HashGridTexture: 9 widgets + the seed control
     "bad control value": "control_after_generate value after 'seed'",
     "unknown node": "unknown node type",
     "link type": "link type 'IMAGE' but the output is FLASHTEX_MESH",
