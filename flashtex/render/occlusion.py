@@ -54,11 +54,6 @@ DEFAULT_MAP_SIZE = 256
 NEAREST_TABLE_HEIGHT = 128
 
 
-def dot_rows(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """(M, 3) . (M, 3) -> (M,)."""
-    return (a * b).sum(-1)
-
-
 def sphere_directions(
     count: int, device: torch.device | str = "cpu", dtype: torch.dtype = torch.float32
 ) -> torch.Tensor:
@@ -151,7 +146,8 @@ class ShadowMaps:
         xy, depth = self.cameras.project(lifted, self.size, self.size)  # (D, P, 2), (D, P)
         sin = (1.0 - cos.T.clamp(0.0, 1.0) ** 2).sqrt()
         bias = self.texel * (1.0 + 2.0 * sin / cos.T.clamp(min=0.2))
-        lit = self._filtered_test(xy, depth - bias)
+        every_map = torch.arange(len(self.directions), device=depth.device)[:, None]
+        lit = self._filtered_test(xy, depth - bias, every_map)
         return (lit.T * (cos > 0)).to(torch.float32)
 
     def nearest(self, dirs: torch.Tensor) -> torch.Tensor:
@@ -195,7 +191,7 @@ class ShadowMaps:
         sin = (1.0 - cos.clamp(0.0, 1.0) ** 2).sqrt()
         bias = self.texel * (1.0 + 2.0 * sin / cos.clamp(min=0.2))
         free = (
-            self._filtered_pairs(idx, xy, depth - bias) * (cos > 0) * (dot_rows(n, dirs.reshape(-1, 3)) > 0)
+            self._filtered_test(xy, depth - bias, idx) * (cos > 0) * ((n * dirs.reshape(-1, 3)).sum(-1) > 0)
         )
         # The blocking surface: the map's depth at the nearest texel, back along the map's ray.
         s = self.size
@@ -209,8 +205,9 @@ class ShadowMaps:
         hit = ((cam_point - trans)[:, None, :] @ rot)[:, 0]  # R^T (x - t), rows as vectors
         return free.reshape(p, k).to(torch.float32), hit.reshape(p, k, 3)
 
-    def _filtered_pairs(self, idx: torch.Tensor, xy: torch.Tensor, depth: torch.Tensor) -> torch.Tensor:
-        """(M,) bilinear mix of the four nearest texels' tests ``depth <= map`` in map ``idx``."""
+    def _filtered_test(self, xy: torch.Tensor, depth: torch.Tensor, maps: torch.Tensor) -> torch.Tensor:
+        """Bilinear mix of the four nearest texels' tests ``depth <= map``: ``xy`` (..., 2) and
+        ``depth`` (...) in the maps ``maps`` (int64, broadcasting against ``depth``)."""
         s = self.size
         g = xy - 0.5
         x0, y0 = g[..., 0].floor(), g[..., 1].floor()
@@ -225,28 +222,7 @@ class ShadowMaps:
         ):
             x, y = (x0 + dx).long(), (y0 + dy).long()
             inside = (x >= 0) & (x < s) & (y >= 0) & (y < s)
-            sky = flat[(idx * s + y.clamp(0, s - 1)) * s + x.clamp(0, s - 1)]
-            out = out + w * ((depth <= sky) | ~inside).to(depth.dtype)
-        return out
-
-    def _filtered_test(self, xy: torch.Tensor, depth: torch.Tensor) -> torch.Tensor:
-        """(D, P) bilinear mix of the four nearest texels' tests ``depth <= map``."""
-        n, s = self.depth.shape[0], self.size
-        g = xy - 0.5
-        x0, y0 = g[..., 0].floor(), g[..., 1].floor()
-        fx, fy = g[..., 0] - x0, g[..., 1] - y0
-        flat = self.depth.reshape(n, -1)
-        out = torch.zeros_like(depth)
-        for dx, dy, w in (
-            (0, 0, (1 - fx) * (1 - fy)),
-            (1, 0, fx * (1 - fy)),
-            (0, 1, (1 - fx) * fy),
-            (1, 1, fx * fy),
-        ):
-            x, y = (x0 + dx).long(), (y0 + dy).long()
-            inside = (x >= 0) & (x < s) & (y >= 0) & (y < s)
-            idx = y.clamp(0, s - 1) * s + x.clamp(0, s - 1)
-            sky = torch.gather(flat, 1, idx)
+            sky = flat[(maps * s + y.clamp(0, s - 1)) * s + x.clamp(0, s - 1)]
             out = out + w * ((depth <= sky) | ~inside).to(depth.dtype)
         return out
 
