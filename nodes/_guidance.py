@@ -1,13 +1,21 @@
 """The one place that touches ComfyUI's sampler and ControlNet internals: SDS guidance from a
 MODEL, CONDITIONING, VAE and an optional ControlNet (the :class:`flashtex.stage2.sds.Guidance` protocol).
 
-Noise predictions go through ``comfy.samplers.CFGGuider`` with a one-call ``KSAMPLER``: the
-guider loads the models through ComfyUI's model management (so ``--lowvram``/``--cpu`` apply),
-applies the model's patches (RescaleCFG and the like) and the ControlNet attached to the
-conditioning, and cleans up after each call. The sampler function sees the model-space latent
-noised by the model's own ``noise_scaling`` and gets the CFG-combined x0 back; the noise
-prediction is (x_t - x0) / sigma, which holds for every model whose sampling object is EPS or
-V_PREDICTION (SD1.x, SD2.x-v, SDXL). Flow models (SD3, Flux) are refused.
+Predictions go through ``comfy.samplers.CFGGuider`` with a one-call ``KSAMPLER``: the guider
+loads the models through ComfyUI's model management (so ``--lowvram``/``--cpu`` apply), applies
+the model's patches (RescaleCFG, LoRAs and the like), the ControlNet attached to the conditioning
+and what the conditioning carries (Flux's embedded guidance, SDXL's size conditioning), and
+cleans up after each call. The sampler function sees the model-space latent noised by the
+model's own ``noise_scaling`` and gets the guided denoised ``x0`` back from the model's own
+``calculate_denoised``.
+
+Everything family-specific comes from the model's ``model_sampling`` and ``latent_format``, so
+one formulation serves EPS (SD1.x, SDXL), V_PREDICTION (SD2.x-v), EDM, X0, IMG_TO_IMG, CONST
+(the rectified flows of SD3, Flux, Flux.2, Z-Image, Qwen-Image) and COSMOS_RFLOW: the model's
+sigma is the one whose noise scaling has the reference signal-to-noise ratio
+(:func:`flashtex.stage2.noise_level.sigma_matching`), and the residual is
+``(z - x0) / sigma_ref`` (:class:`flashtex.stage2.sds.Guidance`). Families whose latents are
+not images (audio, 3D shapes) or whose VAE does not match the model are refused before any work.
 """
 
 from __future__ import annotations
@@ -15,13 +23,12 @@ from __future__ import annotations
 import copy
 from dataclasses import dataclass, field
 
-import comfy.latent_formats
 import comfy.model_management
-import comfy.model_sampling
 import comfy.samplers
 import torch
 
-SUPPORTED_LATENTS = (comfy.latent_formats.SD15, comfy.latent_formats.SDXL)
+from ..flashtex.stage2.noise_level import sigma_matching
+
 # Where FlashTex TextEncode keeps the encodings of the per-view prompts in the conditioning's
 # options; ComfyUI's samplers and conditioning nodes carry unknown keys along untouched.
 VIEW_PROMPTS_KEY = "flashtex_view_prompts"
@@ -117,56 +124,76 @@ def view_conditionings(positive: list) -> dict[str, list] | None:
     return None
 
 
+def family_name(model) -> str:
+    """The model's family as ComfyUI detected it (``"SDXL"``, ``"Flux"``, ``"ZImage"``, ...)."""
+    config = getattr(model.model, "model_config", None)
+    return type(config).__name__ if config is not None else type(model.model).__name__
+
+
+def check_servable(model, vae) -> None:
+    """Raise ``ValueError`` naming the family and what is missing when SDS cannot use ``model``
+    with ``vae``: latents that are not images (audio, 3D shapes), a sampling object without
+    ComfyUI's noise scaling, or a VAE that cannot encode or makes other latents."""
+    name = family_name(model)
+    sampling = model.get_model_object("model_sampling")
+    latent_format = model.get_model_object("latent_format")
+    missing = [
+        m
+        for m in ("noise_scaling", "calculate_denoised", "sigma_min", "sigma_max")
+        if not hasattr(sampling, m)
+    ]
+    if missing:
+        raise ValueError(
+            f"the model ({name}) samples with {type(sampling).__name__}, which has no {', '.join(missing)}; "
+            "SDS needs ComfyUI's noise scaling and denoised prediction"
+        )
+    dims = getattr(latent_format, "latent_dimensions", 2)
+    if dims not in (2, 3):
+        raise ValueError(
+            f"the model ({name}) works on {dims}-D {type(latent_format).__name__} latents (not images), "
+            "so it cannot judge renders; use an image model (SD1.5, SDXL, SD3, Flux, Z-Image, Qwen-Image)"
+        )
+    if vae is None or not hasattr(vae.first_stage_model, "encode"):
+        raise ValueError("the VAE cannot encode images; connect the checkpoint's VAE or TAESD (vae_approx)")
+    vae_dims = getattr(vae, "latent_dim", 2)
+    if vae_dims != dims or vae.latent_channels != latent_format.latent_channels:
+        raise ValueError(
+            f"the VAE makes {vae.latent_channels}-channel {vae_dims}-D latents but the model ({name}) takes "
+            f"{latent_format.latent_channels}-channel {dims}-D {type(latent_format).__name__} latents; "
+            "use the VAE (or the tiny TAESD) of the model's family"
+        )
+
+
 class ComfyGuidance:
-    """SDS guidance through ComfyUI.
+    """SDS guidance through ComfyUI, for any image model family.
 
     Args:
-        model: a ComfyUI MODEL (ModelPatcher). vae: a VAE that can encode (the SD VAE or TAESD).
+        model: a ComfyUI MODEL (ModelPatcher). vae: a VAE of the model's family that can encode
+            (the checkpoint's VAE or TAESD / taesdxl / taesd3 / taef1).
         positive: CONDITIONING, or a dict view name -> CONDITIONING (``"front"``, ``"side"``,
             ``"back"``) for view-dependent prompts. negative: CONDITIONING.
-        cfg: classifier-free guidance scale (50 in FlashTex).
+        cfg: classifier-free guidance scale (50 in FlashTex; 1 for guidance-distilled models such
+            as Flux dev, whose guidance rides in the conditioning: core FluxGuidance).
         control: the :class:`SDSControl` of LightControlNetApply, or None. Its stage-1 strength and
             start/end range do not apply here: SDS anneals the strength itself over the whole run.
+
+    Raises:
+        ValueError: :func:`check_servable`.
     """
 
     def __init__(self, model, positive, negative, vae, cfg: float, control: SDSControl | None = None):
+        check_servable(model, vae)
         self.model = model
         self.vae = vae
         self.cfg = float(cfg)
         self.sampling = model.get_model_object("model_sampling")
         self.latent_format = model.get_model_object("latent_format")
-        self._check()
         self.controls: list = []
         self._encoder = None
         memo: dict[int, object] = {}
         positives = positive if isinstance(positive, dict) else {None: positive}
         self.positive = {k: self._attach(v, control, memo) for k, v in positives.items()}
         self.negative = self._attach(negative, control, memo)
-
-    def _check(self) -> None:
-        name = type(self.model.model).__name__
-        if not isinstance(self.sampling, comfy.model_sampling.EPS):  # EPS, V_PREDICTION, EDM, X0
-            raise ValueError(
-                f"the model ({name}) predicts with {type(self.sampling).__name__} sampling; SDS "
-                "here supports noise (eps) and v-prediction models: SD1.5 and its fine-tunes, SD2.x, SDXL"
-            )
-        if not isinstance(self.latent_format, SUPPORTED_LATENTS):
-            raise ValueError(
-                f"the model ({name}) uses {type(self.latent_format).__name__} latents; supported: "
-                "SD1.x/2.x and SDXL latents"
-            )
-        if self.vae is None or not hasattr(self.vae.first_stage_model, "encode"):
-            raise ValueError(
-                "the VAE cannot encode images; connect the checkpoint's VAE or TAESD (vae_approx)"
-            )
-        if (
-            getattr(self.vae, "latent_dim", 2) != 2
-            or self.vae.latent_channels != self.latent_format.latent_channels
-        ):
-            raise ValueError(
-                f"the VAE makes {self.vae.latent_channels}-channel latents but the model ({name}) takes "
-                f"{self.latent_format.latent_channels}; use the VAE (or TAESD) of the model's family"
-            )
 
     def _attach(self, conditioning, control: SDSControl | None, memo: dict) -> list:
         if control is None:
@@ -200,15 +227,27 @@ class ComfyGuidance:
             skip = {id(getattr(model, n)): None for n in DECODER_PARTS if getattr(model, n, None) is not None}
             self._encoder = copy.deepcopy(model, memo=skip).requires_grad_(False)
         x = vae.process_input(images.movedim(-1, 1)).to(vae.device, vae.vae_dtype)
+        if getattr(vae, "latent_dim", 2) == 3:
+            x = x.unsqueeze(2)  # a video VAE (Qwen-Image's Wan VAE): each view is a 1-frame clip
         return self.latent_format.process_in(self._encoder.encode(x).float())
 
-    def alpha_bar(self, t: float) -> float:
-        sigma = float(self.sampling.percent_to_sigma(1.0 - t))
-        return 1.0 / (1.0 + sigma * sigma)
+    def noise_to_signal(self, sigma: float) -> float:
+        """The ratio of the noise to the signal coefficient in the model's ``noise_scaling`` at
+        its own ``sigma`` (EPS: sigma; a rectified flow: s / (1 - s)); inf without signal."""
+        s = torch.tensor(float(sigma), dtype=torch.float64)
+        one, zero = torch.ones(1, dtype=torch.float64), torch.zeros(1, dtype=torch.float64)
+        signal = float(self.sampling.noise_scaling(s, zero.clone(), one.clone()))
+        noise = float(self.sampling.noise_scaling(s, one.clone(), zero.clone()))
+        return noise / signal if signal > 0 else float("inf")
 
-    def predict_noise(self, latents, t, noise, control_image, control_strength, view_names):
-        sigma = float(self.sampling.percent_to_sigma(1.0 - t))
-        eps = torch.empty_like(latents)
+    def model_sigma(self, sigma_ref: float) -> float:
+        """The model's sigma with the signal-to-noise ratio of the reference sigma."""
+        lo, hi = float(self.sampling.sigma_min), float(self.sampling.sigma_max)
+        return sigma_matching(self.noise_to_signal, sigma_ref, lo, hi)
+
+    def residual(self, latents, sigma, noise, control_image, control_strength, view_names):
+        model_sigma = self.model_sigma(sigma)
+        out = torch.empty_like(latents, dtype=torch.float32)
         groups: dict = {}
         for i, name in enumerate(view_names or [None] * latents.shape[0]):
             groups.setdefault(name if name in self.positive else None, []).append(i)
@@ -217,12 +256,14 @@ class ComfyGuidance:
             hint = (
                 None if control_image is None else control_image[idx.to(control_image.device)].movedim(-1, 1)
             )
-            eps[idx] = self._predict(
-                latents[idx], sigma, noise[idx], self.positive[name], hint, control_strength
+            x0 = self._denoise(
+                latents[idx], model_sigma, noise[idx], self.positive[name], hint, control_strength
             )
-        return eps
+            out[idx] = (latents[idx].float() - x0) / sigma
+        return out
 
-    def _predict(self, latents, sigma, noise, positive, hint, strength) -> torch.Tensor:
+    def _denoise(self, latents, sigma, noise, positive, hint, strength) -> torch.Tensor:
+        """The guided x0 of ``latents`` noised with ``noise`` at the model's ``sigma``."""
         for c in self.controls:
             if hint is not None:
                 c.cond_hint_original = hint.float()
@@ -231,9 +272,8 @@ class ComfyGuidance:
         out: dict[str, torch.Tensor] = {}
 
         def one_call(model, x, sigmas, extra_args=None, callback=None, disable=None):
-            x0 = model(x, sigmas[0] * x.new_ones(x.shape[0]), **(extra_args or {}))
-            out["eps"] = (x - x0) / sigmas[0]
-            return x0
+            out["x0"] = model(x, sigmas[0] * x.new_ones(x.shape[0]), **(extra_args or {}))
+            return out["x0"]
 
         guider = comfy.samplers.CFGGuider(self.model)
         guider.set_conds(positive, self.negative)
@@ -248,4 +288,4 @@ class ComfyGuidance:
             disable_pbar=True,
             seed=0,
         )
-        return out["eps"].float().to(latents.device)
+        return out["x0"].float().to(latents.device)

@@ -4,13 +4,22 @@ Each SDS step renders the texture field at a batch of views (three of four steps
 one of four the canonical ones) under the environment light turned by a random angle, renders
 the ControlNet's conditioning image for exactly those views and that light, encodes the renders
 to latents, noises them at a diffusion time ``t`` that falls linearly from ``t_max`` to
-``t_min`` over the run, and asks the guidance for its noise prediction. The loss pulls the
-latents along ``w(t) (eps_pred - eps)`` (Poole et al. 2022) with ``w(t) = sqrt(abar) (1 - abar)``,
-the gradient clipped elementwise (docs/design.md; the official code's settings).
+``t_min`` over the run, and asks the guidance how far its denoised prediction is from the
+latents. The loss pulls the latents along ``w(t) (eps_pred - eps)`` (Poole et al. 2022) with
+``w(t) = sqrt(abar) (1 - abar)``, the gradient clipped elementwise (docs/design.md; the
+official code's settings).
+
+One formulation serves every model family. The noise level is a reference sigma on SD1.5's
+schedule (:mod:`flashtex.stage2.noise_level`); the guidance noises the latents ``z`` to the same
+signal-to-noise ratio with the model's own noise scaling and returns ``(z - x0_hat) / sigma``,
+the denoiser's error in units of the noise. For a noise-predicting model that is exactly
+``eps_pred - eps``; for a rectified flow (SD3, Flux) it is ``(1 - s)`` times the velocity
+residual ``v_pred - (eps - z)`` of rectified-flow score distillation, so at equal
+signal-to-noise every family pulls the latents with the same weight.
 
 The diffusion model stays behind :class:`Guidance`; nothing here knows ComfyUI. Conventions:
 renders are (B, H, W, 3) float32 display sRGB in [0, 1] on a black background (as the
-conditioning images); ``t`` is the fraction of the model's training schedule in (0, 1);
+conditioning images); ``t`` is the time on SD1.5's schedule in (0, 1), whatever the model;
 cameras as in :mod:`flashtex.render.cameras` (azimuth 0 = front, on +Z). Renders and conditioning
 images are made on the mesh's device; views, light turns and noise are drawn from the run's CPU
 generator (:mod:`flashtex.core.draws`) and the noise is moved to the latents' device.
@@ -32,6 +41,7 @@ from ..render.cameras import Cameras, canonical_cameras, sample_cameras
 from ..render.condition import CONDITION_MODES, condition_image
 from ..render.gbuffer import surface
 from .context import StepContext
+from .noise_level import alpha_bar, reference_sigma
 from .reconstruction import render_field
 from .schedule import Schedule
 
@@ -68,23 +78,22 @@ class Guidance(Protocol):
         denoiser works in; differentiable with respect to ``images``."""
         ...
 
-    def alpha_bar(self, t: float) -> float:
-        """The signal fraction abar in (0, 1) of the model's noise schedule at time ``t``."""
-        ...
-
-    def predict_noise(
+    def residual(
         self,
         latents: torch.Tensor,
-        t: float,
+        sigma: float,
         noise: torch.Tensor,
         control_image: torch.Tensor | None,
         control_strength: float,
         view_names: list[str] | None,
     ) -> torch.Tensor:
-        """The classifier-free-guided noise prediction for ``latents`` noised with ``noise`` at
-        time ``t`` (both (B, C, h, w)), with the ControlNet (if any) shown ``control_image``
-        (B, H, W, 3) in [0, 1] at ``control_strength``; ``view_names`` picks a per-view prompt
-        (one of :data:`VIEW_NAMES` each) or None. Returns (B, C, h, w) float32; no gradient."""
+        """The guided denoiser's error ``(latents - x0_pred) / sigma`` for ``latents`` noised with
+        ``noise`` (both (B, C, h, w), or (B, C, T, h, w) for a video VAE's latents) to the
+        signal-to-noise ratio ``1 / sigma^2`` (``sigma`` a reference sigma,
+        :func:`flashtex.stage2.noise_level.reference_sigma`), with the ControlNet (if any) shown
+        ``control_image`` (B, H, W, 3) in [0, 1] at ``control_strength``; ``view_names`` picks a
+        per-view prompt (one of :data:`VIEW_NAMES` each) or None. For a noise-predicting model
+        this is ``eps_pred - noise``. Returns float32 of the latents' shape; no gradient."""
         ...
 
 
@@ -166,27 +175,26 @@ def view_names(cameras: Cameras) -> list[str]:
     return names
 
 
-def sds_loss(
-    latents: torch.Tensor, eps_pred: torch.Tensor, noise: torch.Tensor, weight: float, grad_clip: float
-) -> torch.Tensor:
-    """A scalar whose gradient with respect to ``latents`` is ``clip(w (eps_pred - noise)) / B``.
+def sds_loss(latents: torch.Tensor, residual: torch.Tensor, weight: float, grad_clip: float) -> torch.Tensor:
+    """A scalar whose gradient with respect to ``latents`` is ``clip(w residual) / B``.
 
     Args:
-        latents: (B, C, h, w) with gradient; eps_pred, noise: (B, C, h, w), no gradient needed.
+        latents: (B, ...) with gradient; residual: the guidance's ``(latents - x0_pred) / sigma``
+            (``eps_pred - eps`` for a noise-predicting model), same shape, no gradient needed.
+        weight: w(t) (:func:`sds_weight`).
         grad_clip: elementwise bound of the gradient, 0 for none.
 
     Returns:
         () float32 scalar (NaN/inf in the residual count as 0).
 
     Raises:
-        ValueError: the three shapes differ.
+        ValueError: the shapes differ.
     """
-    if latents.shape != eps_pred.shape or latents.shape != noise.shape:
+    if latents.shape != residual.shape:
         raise ValueError(
-            f"latents, eps_pred and noise need one shape. Got {tuple(latents.shape)}, "
-            f"{tuple(eps_pred.shape)}, {tuple(noise.shape)}"
+            f"latents and residual need one shape. Got {tuple(latents.shape)}, {tuple(residual.shape)}"
         )
-    grad = weight * (eps_pred.float() - noise.float()).to(latents.device)
+    grad = weight * residual.float().to(latents.device)
     grad = torch.nan_to_num(grad, nan=0.0, posinf=0.0, neginf=0.0)
     if grad_clip > 0:
         grad = grad.clamp(-grad_clip, grad_clip)
@@ -274,8 +282,9 @@ class SDSTerm:
         strength = annealed(progress, cfg.control_strength_start, cfg.control_strength_end)
         noise = draws.normal(latents.shape, ctx.generator, latents.device)
         names = view_names(cameras) if cfg.view_prompts else None
+        sigma = reference_sigma(t)
         with torch.no_grad():
-            eps = self.guidance.predict_noise(latents.detach(), t, noise, condition, strength, names)
+            residual = self.guidance.residual(latents.detach(), sigma, noise, condition, strength, names)
         self.last_render, self.last_condition, self.last_t = image.detach(), condition, t
-        weight = sds_weight(self.guidance.alpha_bar(t))
-        return cfg.lambda_sds * sds_loss(latents, eps, noise, weight, cfg.grad_clip)
+        weight = sds_weight(alpha_bar(sigma))
+        return cfg.lambda_sds * sds_loss(latents, residual, weight, cfg.grad_clip)

@@ -17,6 +17,7 @@ from flashtex.render.cameras import orbit_cameras
 from flashtex.render.gbuffer import RenderMesh
 from flashtex.stage2.config import OptimizeConfig
 from flashtex.stage2.context import StepContext
+from flashtex.stage2.noise_level import reference_sigma
 from flashtex.stage2.schedule import Schedule
 from flashtex.stage2.sds import SDSConfig, SDSTerm, annealed, sds_loss, sds_weight, view_names
 from flashtex.texture.hashgrid import HashGridConfig, HashGridField
@@ -57,12 +58,12 @@ def test_view_names_follow_azimuth():
 def test_sds_loss_gradient_is_clipped_weighted_residual():
     g = torch.Generator().manual_seed(0)
     latents = torch.randn(2, 4, 3, 3, generator=g, requires_grad=True)
-    eps, noise = torch.randn(2, 4, 3, 3, generator=g), torch.randn(2, 4, 3, 3, generator=g)
-    sds_loss(latents, eps, noise, 0.3, 0.1).backward()
-    expected = (0.3 * (eps - noise)).clamp(-0.1, 0.1) / 2
+    residual = torch.randn(2, 4, 3, 3, generator=g)
+    sds_loss(latents, residual, 0.3, 0.1).backward()
+    expected = (0.3 * residual).clamp(-0.1, 0.1) / 2
     torch.testing.assert_close(latents.grad, expected)
     with pytest.raises(ValueError, match="one shape"):
-        sds_loss(latents, eps[:1], noise, 0.3, 0.1)
+        sds_loss(latents, residual[:1], 0.3, 0.1)
 
 
 def test_config_checks():
@@ -96,8 +97,8 @@ def test_schedule_canonical_views_and_view_prompts(ball):
     steps = [50, 52, 54, 56, 99]
     for step in steps:
         term(context(ball, field, step=step))
-    ts = [c["t"] for c in guidance.calls]
-    assert ts[0] == pytest.approx(0.1) and ts[-1] == pytest.approx(0.02)
+    ts = [c["sigma"] for c in guidance.calls]
+    assert ts[0] == pytest.approx(reference_sigma(0.1)) and ts[-1] == pytest.approx(reference_sigma(0.02))
     assert all(a > b for a, b in zip(ts, ts[1:], strict=False))
     assert guidance.calls[0]["strength"] == pytest.approx(1.0)
     assert guidance.calls[-1]["strength"] == pytest.approx(0.0)

@@ -19,6 +19,7 @@ from flashtex.render.condition import render_light_condition
 from flashtex.render.gbuffer import RenderMesh
 from flashtex.stage2.config import OptimizeConfig
 from flashtex.stage2.context import StepContext
+from flashtex.stage2.noise_level import reference_sigma
 from flashtex.stage2.sds import SDSConfig, SDSTerm
 from flashtex.texture.hashgrid import HashGridConfig, HashGridField
 
@@ -73,15 +74,14 @@ def test_noise_prediction_depends_on_the_control_image(g, tiny, ball):
     gen = torch.Generator().manual_seed(1)
     latents, noise = torch.randn(2, 4, 8, 8, generator=gen), torch.randn(2, 4, 8, 8, generator=gen)
     hint_a = torch.rand(2, 64, 64, 3, generator=gen)
-    eps_a = guide.predict_noise(latents, 0.1, noise, hint_a, 1.0, None)
-    eps_a2 = guide.predict_noise(latents, 0.1, noise, hint_a, 1.0, None)
-    eps_b = guide.predict_noise(latents, 0.1, noise, 1.0 - hint_a, 1.0, None)
-    eps_off = guide.predict_noise(latents, 0.1, noise, hint_a, 0.0, None)
+    eps_a = guide.residual(latents, 0.34, noise, hint_a, 1.0, None)
+    eps_a2 = guide.residual(latents, 0.34, noise, hint_a, 1.0, None)
+    eps_b = guide.residual(latents, 0.34, noise, 1.0 - hint_a, 1.0, None)
+    eps_off = guide.residual(latents, 0.34, noise, hint_a, 0.0, None)
     assert eps_a.shape == (2, 4, 8, 8) and torch.isfinite(eps_a).all()
     torch.testing.assert_close(eps_a, eps_a2)  # the hint cache is reset, nothing else changes
     assert (eps_a - eps_b).abs().max() > 1e-4
     assert (eps_a - eps_off).abs().max() > 1e-4
-    assert 0.0 < guide.alpha_bar(0.1) < 1.0 and guide.alpha_bar(0.02) > guide.alpha_bar(0.1)
 
 
 def test_sds_gradient_reaches_the_field_and_follows_the_control_image(g, tiny, ball):
@@ -112,27 +112,27 @@ def test_view_prompts_pick_their_conditioning(g, tiny, ball):
     )
     gen = torch.Generator().manual_seed(2)
     latents, noise = torch.randn(2, 4, 8, 8, generator=gen), torch.randn(2, 4, 8, 8, generator=gen)
-    both_front = guide.predict_noise(latents, 0.1, noise, None, 1.0, ["front", "front"])
-    mixed = guide.predict_noise(latents, 0.1, noise, None, 1.0, ["front", "back"])
+    both_front = guide.residual(latents, 0.34, noise, None, 1.0, ["front", "front"])
+    mixed = guide.residual(latents, 0.34, noise, None, 1.0, ["front", "back"])
     # Batches of 2 and 1 round differently; CFG 50 amplifies that to ~1e-4.
     same = (both_front[0] - mixed[0]).abs().max()
     assert same < 1e-3 and (both_front[1] - mixed[1]).abs().max() > 100 * same
 
 
-def test_unsupported_models_and_vaes_are_named(g, tiny):
-    import comfy.model_sampling
+def test_unservable_models_and_vaes_are_refused_by_name(g, tiny):
+    import comfy.latent_formats
 
     positive, negative = conds()
     with pytest.raises(ValueError, match="cannot encode"):
         g.ComfyGuidance(tiny["model"], positive, negative, None, 50.0)
-    flow = tiny["model"].clone()
-
-    class Flow(comfy.model_sampling.ModelSamplingDiscreteFlow, comfy.model_sampling.CONST):
-        pass
-
-    flow.add_object_patch("model_sampling", Flow())
-    with pytest.raises(ValueError, match="CONST sampling|Flow sampling"):
-        g.ComfyGuidance(flow, positive, negative, tiny["vae"], 50.0)
+    audio = tiny["model"].clone()
+    audio.add_object_patch("latent_format", comfy.latent_formats.StableAudio1())
+    with pytest.raises(ValueError, match=r"\(SD15\) works on 1-D StableAudio1 latents"):
+        g.ComfyGuidance(audio, positive, negative, tiny["vae"], 50.0)
+    sd3_latents = tiny["model"].clone()
+    sd3_latents.add_object_patch("latent_format", comfy.latent_formats.SD3())
+    with pytest.raises(ValueError, match="4-channel 2-D latents but the model \\(SD15\\) takes 16-channel"):
+        g.ComfyGuidance(sd3_latents, positive, negative, tiny["vae"], 50.0)
 
 
 def test_model_patches_are_honoured(g, tiny):
@@ -148,9 +148,9 @@ def test_model_patches_are_honoured(g, tiny):
     patched = g.ComfyGuidance(halved, positive, negative, tiny["vae"], 50.0)
     plain_25 = g.ComfyGuidance(tiny["model"], positive, negative, tiny["vae"], 25.0)
     plain_50 = g.ComfyGuidance(tiny["model"], positive, negative, tiny["vae"], 50.0)
-    eps_patched = patched.predict_noise(latents, 0.1, noise, None, 1.0, None)
-    torch.testing.assert_close(eps_patched, plain_25.predict_noise(latents, 0.1, noise, None, 1.0, None))
-    assert (eps_patched - plain_50.predict_noise(latents, 0.1, noise, None, 1.0, None)).abs().max() > 1e-3
+    eps_patched = patched.residual(latents, 0.34, noise, None, 1.0, None)
+    torch.testing.assert_close(eps_patched, plain_25.residual(latents, 0.34, noise, None, 1.0, None))
+    assert (eps_patched - plain_50.residual(latents, 0.34, noise, None, 1.0, None)).abs().max() > 1e-3
 
 
 def test_seeded_sds_run_is_deterministic_on_cpu(g, tiny, ball):
@@ -171,15 +171,16 @@ def test_seeded_sds_run_is_deterministic_on_cpu(g, tiny, ball):
 
 
 def test_noise_prediction_equals_cfg_of_the_models_own_outputs(g, tiny, ball):
-    """Known values: eps = eps_u + cfg (eps_c - eps_u) with eps_* = (x_t - x0_*) / sigma, where x0_* is
-    the model's own denoised output (``apply_model``) at x_t = z + sigma eps, z the model-space latent."""
+    """Known values: residual = eps_u + cfg (eps_c - eps_u) - eps with eps_* = (x_t - x0_*) / sigma, where
+    x0_* is the model's own denoised output (``apply_model``) at x_t = z + sigma eps, z the model-space
+    latent, and sigma the model's at t (SD1.5's schedule is the reference)."""
     positive, negative = conds()
     guide = g.ComfyGuidance(tiny["model"], positive, negative, tiny["vae"], 50.0)
     gen = torch.Generator().manual_seed(4)
     latents, noise = torch.randn(2, 4, 8, 8, generator=gen), torch.randn(2, 4, 8, 8, generator=gen)
     t = 0.07
-    ours = guide.predict_noise(latents, t, noise, None, 1.0, None)
     sigma = guide.sampling.percent_to_sigma(1.0 - t)
+    ours = guide.residual(latents, reference_sigma(t), noise, None, 1.0, None)
     x_t = latents + sigma * noise
     sigmas = torch.full((2,), sigma)
     with torch.no_grad():
@@ -188,7 +189,7 @@ def test_noise_prediction_equals_cfg_of_the_models_own_outputs(g, tiny, ball):
             / sigma
             for c in (positive, negative)
         ]
-    torch.testing.assert_close(ours, eps[1] + 50.0 * (eps[0] - eps[1]), rtol=1e-3, atol=1e-3)
+    torch.testing.assert_close(ours, eps[1] + 50.0 * (eps[0] - eps[1]) - noise, rtol=1e-3, atol=1e-3)
 
 
 def test_inputs_are_not_mutated(g, tiny, ball):
@@ -200,8 +201,8 @@ def test_inputs_are_not_mutated(g, tiny, ball):
     pos, neg = g.apply_controlnet(positive, negative, control, sheet, 0.8, (0.1, 0.9))
     before = (pos[0][1]["control"].cond_hint_original.clone(), pos[0][1]["control"].strength)
     guide = g.ComfyGuidance(tiny["model"], pos, neg, tiny["vae"], 50.0, control)
-    guide.predict_noise(
-        torch.randn(1, 4, 8, 8), 0.1, torch.randn(1, 4, 8, 8), torch.rand(1, 64, 64, 3), 0.3, None
+    guide.residual(
+        torch.randn(1, 4, 8, 8), 0.34, torch.randn(1, 4, 8, 8), torch.rand(1, 64, 64, 3), 0.3, None
     )
     after = pos[0][1]["control"]
     assert stage1 is None and after.strength == before[1] and after.timestep_percent_range == (0.1, 0.9)
