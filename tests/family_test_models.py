@@ -1,0 +1,250 @@
+"""Random-weight stand-ins of the model families beside SD1.5, built with ComfyUI's own classes.
+
+Each file is what ComfyUI's loaders detect as its family from the keys and shapes
+(``comfy/model_detection.py``), so a workflow loads it exactly as it loads the real download:
+
+* **SDXL** (``supported_models.SDXL``, EPS, 4-channel SDXL latents): a UNet of SDXL's width and
+  transformer layout on one resolution level (133.9M parameters; SDXL's match reads model_channels 320,
+  linear transformers of depth [0, 0, 2, 2, 10, 10], context 2048 and the 2816-wide ``label_emb``),
+  in a checkpoint with both text encoders and the SDXL VAE (:func:`save_sdxl_checkpoint`, 2.1 GB);
+  a depth control-LoRA (:func:`save_sdxl_control_lora`), whose ControlNet ComfyUI builds from the
+  UNet it is applied to; TAESDXL.
+* **SD3.5** (``supported_models.SD3``, CONST flow with shift 3, 16-channel SD3 latents): an MMDiT of
+  depth 2 with RMS q/k norms (SD3.5 Large's layout, 2.0M parameters) in a checkpoint with CLIP-L,
+  CLIP-G and the 16-channel VAE but no T5 (:func:`save_sd35_checkpoint`, 1.8 GB; ComfyUI's SD3 text
+  encoder runs without T5, the context's T5 part then zero); the SD3.5 depth ControlNet in
+  Stability's format (:func:`save_sd35_controlnet`), which encodes its hint through the VAE; TAESD3.
+
+**Text encoders have fixed sizes.** ComfyUI builds CLIP-L and CLIP-G from configurations it ships
+(``sd1_clip_config.json``, ``clip_config_bigg.json``), so only full-size files load: CLIP-L is
+123M parameters, CLIP-G 694.7M (1.4 GB in fp16, ~10 s to encode a prompt on 2 CPU cores). The
+checkpoints here carry them at full size with random weights; CLIP-G is stored in the Hugging
+Face layout (``...transformer.text_model.*``), which ComfyUI's SDXL loader reads beside the
+OpenCLIP one of the real file.
+
+The random init is :mod:`sd_test_models`' (every tensor gets a value: ComfyUI's layers skip their own
+init, and a tensor a file lacks keeps whatever memory held, NaN included).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import torch
+from sd_test_models import (
+    COMFY_DIR,
+    _controlnet_gain,
+    _random_tensors,
+    _save,
+    _shapes,
+    _taesd_gain,
+    clip_l_state_dict,
+    comfy_importable,
+)
+
+# ----------------------------------------------------------------------------------------------------------
+# shared parts: CLIP-G, VAEs, TAESD of any channel count
+
+SDXL_VAE_SCALE, SD3_VAE_SCALE, SD3_VAE_SHIFT = 0.13025, 1.5305, 0.0609
+FLUX_VAE_SCALE, FLUX_VAE_SHIFT = 0.3611, 0.1159
+
+
+def clip_g_state_dict(seed: int = 1) -> dict[str, torch.Tensor]:
+    """Random CLIP ViT-bigG/14 text encoder (694.7M parameters), Hugging Face keys (``text_model.*``,
+    ``text_projection.weight``), fp16 (fp32 would need 2.8 GB)."""
+    comfy_importable()
+    import comfy.clip_model
+
+    config = json.loads((COMFY_DIR / "comfy" / "clip_config_bigg.json").read_text())
+    shapes = _shapes(lambda: comfy.clip_model.CLIPTextModel(config, torch.float32, "meta", torch.nn))
+    sd = _random_tensors(shapes, seed, torch.float16)
+    for name, t in sd.items():
+        if name.endswith("embedding.weight"):
+            t.mul_(0.02 * math.sqrt(t.shape[1]))
+    return sd
+
+
+def _vae_ddconfig(z_channels: int) -> dict:
+    return {
+        "double_z": True, "z_channels": z_channels, "resolution": 256, "in_channels": 3, "out_ch": 3,
+        "ch": 128, "ch_mult": [1, 2, 4, 4], "num_res_blocks": 2, "attn_resolutions": [], "dropout": 0.0,
+    }  # fmt: skip
+
+
+def kl_vae_state_dict(z_channels: int, seed: int = 2) -> dict[str, torch.Tensor]:
+    """A random KL autoencoder with ldm keys, fp32: 4 channels with ``quant_conv`` (SD1.5 / SDXL's
+    layout, 83.7M parameters), 16 without (SD3 / Flux's ``ae``, 83.8M). ComfyUI reads the channel count
+    off ``decoder.conv_in``; its scale and shift come from the model's latent format."""
+    comfy_importable()
+    from comfy.ldm.models.autoencoder import AutoencoderKL, AutoencodingEngine
+
+    dd = _vae_ddconfig(z_channels)
+    if z_channels == 4:
+
+        def factory():
+            return AutoencoderKL(ddconfig=dd, embed_dim=4)
+    else:
+
+        def factory():
+            return AutoencodingEngine(
+                regularizer_config={"target": "comfy.ldm.models.autoencoder.DiagonalGaussianRegularizer"},
+                encoder_config={"target": "comfy.ldm.modules.diffusionmodules.model.Encoder", "params": dd},
+                decoder_config={"target": "comfy.ldm.modules.diffusionmodules.model.Decoder", "params": dd},
+            )
+
+    return _random_tensors(_shapes(factory), seed, torch.float32)
+
+
+def taesd_family_state_dict(latent_channels: int, seed: int = 3) -> dict[str, torch.Tensor]:
+    """Random TAESD encoder and decoder for ``latent_channels`` (4: taesdxl, 16: taesd3 / taef1), fp32,
+    keys ``taesd_encoder.*`` / ``taesd_decoder.*`` without scale or shift."""
+    comfy_importable()
+    import comfy.taesd.taesd
+
+    def gain(name, shape):
+        return 1.0 if shape[0] <= latent_channels else _taesd_gain(name, shape)
+
+    shapes = _shapes(lambda: comfy.taesd.taesd.TAESD(latent_channels=latent_channels))
+    shapes = [(k, s) for k, s in shapes if k not in ("vae_scale", "vae_shift")]
+    return _random_tensors(shapes, seed, torch.float32, gain)
+
+
+def save_vae_approx(folder: str | Path, name: str, latent_channels: int, seed: int = 3) -> list[Path]:
+    """``<name>_encoder.safetensors`` and ``<name>_decoder.safetensors`` in ``folder`` (ComfyUI's
+    ``models/vae_approx``): VAELoader then lists ``name`` (taesdxl, taesd3, taef1) and sets its scale."""
+    sd = taesd_family_state_dict(latent_channels, seed)
+    out = []
+    for part in ("encoder", "decoder"):
+        prefix = f"taesd_{part}."
+        part_sd = {k[len(prefix) :]: v for k, v in sd.items() if k.startswith(prefix)}
+        out.append(_save(part_sd, Path(folder) / f"{name}_{part}.safetensors", None))
+    return out
+
+
+# ----------------------------------------------------------------------------------------------------------
+# SDXL
+
+SDXL_UNET_CONFIG: dict = {
+    "use_checkpoint": False, "image_size": 32, "out_channels": 4, "use_spatial_transformer": True,
+    "legacy": False, "num_classes": "sequential", "adm_in_channels": 2816, "in_channels": 4,
+    "model_channels": 320, "num_res_blocks": [2, 2, 2], "transformer_depth": [0, 0, 2, 2, 10, 10],
+    "channel_mult": [1, 1, 1], "transformer_depth_middle": -1, "use_linear_in_transformer": True,
+    "context_dim": 2048, "transformer_depth_output": [0] * 9,
+    "use_temporal_attention": False, "use_temporal_resblock": False,
+}  # fmt: skip
+SDXL_HEADS = {"num_heads": -1, "num_head_channels": 64}
+
+
+def sdxl_unet_state_dict(seed: int = 0) -> dict[str, torch.Tensor]:
+    """Random weights (fp32) of :data:`SDXL_UNET_CONFIG`: 133.9M parameters, ldm keys, no prefix."""
+    comfy_importable()
+    import comfy.ldm.modules.diffusionmodules.openaimodel as openaimodel
+    import comfy.ops
+
+    def factory():
+        return openaimodel.UNetModel(
+            **SDXL_UNET_CONFIG, **SDXL_HEADS, dtype=torch.float32, operations=comfy.ops.disable_weight_init
+        )
+
+    return _random_tensors(_shapes(factory), seed, torch.float32)
+
+
+def save_sdxl_checkpoint(path: str | Path, seed: int = 0) -> Path:
+    """A single-file SDXL checkpoint for CheckpointLoaderSimple (fp16, 2.1 GB): the UNet
+    (``model.diffusion_model.*``), CLIP-L (``conditioner.embedders.0.transformer.text_model.*``), CLIP-G
+    (``conditioner.embedders.1.model.transformer.*``) and the 4-channel VAE (``first_stage_model.*``)."""
+    sd = {f"model.diffusion_model.{k}": v for k, v in sdxl_unet_state_dict(seed).items()}
+    clip_l = clip_l_state_dict(seed)
+    sd.update({f"conditioner.embedders.0.transformer.{k}": v for k, v in clip_l.items() if k.startswith("text_")})
+    sd = {k: v for k, v in sd.items() if not k.endswith("text_projection.weight")}  # SDXL's CLIP-L has none
+    sd.update({f"conditioner.embedders.1.model.transformer.{k}": v for k, v in clip_g_state_dict(seed + 1).items()})
+    sd.update({f"first_stage_model.{k}": v for k, v in kl_vae_state_dict(4, seed + 2).items()})
+    return _save(sd, path, torch.float16)
+
+
+def save_sdxl_control_lora(path: str | Path, seed: int = 0) -> Path:
+    """A depth control-LoRA for SDXL (Stability's ``control-lora-depth-rank*.safetensors`` kind, fp16):
+    ``lora_controlnet`` plus the ControlNet's own layers (hint block, zero convolutions, middle output).
+    ComfyUI's ControlLora builds the ControlNet from the UNet it is applied to and takes the rest of
+    the weights from it, so the file carries no low-rank deltas (a rank-0 control-LoRA)."""
+    comfy_importable()
+    import comfy.cldm.cldm
+    import comfy.ops
+
+    def factory():
+        cfg = {k: v for k, v in SDXL_UNET_CONFIG.items() if k != "out_channels"}
+        return comfy.cldm.cldm.ControlNet(
+            **cfg, **SDXL_HEADS, hint_channels=3, dtype=torch.float32, operations=comfy.ops.disable_weight_init
+        )
+
+    own = ("input_hint_block.", "zero_convs.", "middle_block_out.")
+    shapes = [(k, s) for k, s in _shapes(factory) if k.startswith(own)]
+    sd = _random_tensors(shapes, seed, torch.float32, _controlnet_gain)
+    sd["lora_controlnet"] = torch.tensor([])
+    return _save(sd, path, torch.float16)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# SD3.5
+
+
+def mmdit_config(depth: int = 2, pos_max: int = 32) -> dict:
+    """An SD3.5-Large-layout MMDiT (RMS q/k norm) of ``depth`` blocks: hidden 64 * depth, ``depth`` heads,
+    16 latent channels, patch 2, context 4096 (CLIP-L + CLIP-G + T5 width), pooled 2048."""
+    hidden = 64 * depth
+    return {
+        "in_channels": 16, "out_channels": 16, "patch_size": 2, "depth": depth, "input_size": None,
+        "adm_in_channels": 2048, "pos_embed_max_size": pos_max, "num_patches": pos_max**2,
+        "context_embedder_config": {
+            "target": "torch.nn.Linear", "params": {"in_features": 4096, "out_features": hidden},
+        },
+        "qk_norm": "rms", "x_block_self_attn_layers": [], "pos_embed_scaling_factor": None,
+    }  # fmt: skip
+
+
+def mmdit_state_dict(seed: int = 0, depth: int = 2) -> dict[str, torch.Tensor]:
+    """Random MMDiT weights (fp32, 2.0M parameters at depth 2) with the real sin-cos ``pos_embed``."""
+    comfy_importable()
+    import comfy.ops
+    from comfy.ldm.modules.diffusionmodules import mmdit
+
+    config = mmdit_config(depth)
+    shapes = _shapes(lambda: mmdit.MMDiT(**config, operations=comfy.ops.disable_weight_init))
+    sd = _random_tensors([(k, s) for k, s in shapes if k != "pos_embed"], seed, torch.float32)
+    table = mmdit.get_2d_sincos_pos_embed(64 * depth, config["pos_embed_max_size"])
+    sd["pos_embed"] = torch.from_numpy(np.asarray(table, dtype=np.float32)).unsqueeze(0)
+    return sd
+
+
+def save_sd35_checkpoint(path: str | Path, seed: int = 0) -> Path:
+    """A single-file SD3.5 checkpoint without T5 for CheckpointLoaderSimple (fp16, 1.8 GB): the MMDiT
+    (``model.diffusion_model.*``), CLIP-L and CLIP-G (``text_encoders.clip_{l,g}.transformer.*``) and
+    the 16-channel VAE (``first_stage_model.*``)."""
+    sd = {f"model.diffusion_model.{k}": v for k, v in mmdit_state_dict(seed).items()}
+    sd.update({f"text_encoders.clip_l.transformer.{k}": v for k, v in clip_l_state_dict(seed).items()})
+    sd.update({f"text_encoders.clip_g.transformer.{k}": v for k, v in clip_g_state_dict(seed + 1).items()})
+    sd.update({f"first_stage_model.{k}": v for k, v in kl_vae_state_dict(16, seed + 2).items()})
+    return _save(sd, path, torch.float16)
+
+
+def save_sd35_controlnet(path: str | Path, seed: int = 0, depth: int = 2) -> Path:
+    """An SD3.5 depth ControlNet in Stability's format (``sd3.5_large_controlnet_depth`` kind, one block,
+    fp16): ``control_type`` 2 (depth). Its hidden size must be the MMDiT's; ComfyUI copies the model's
+    ``x_embedder`` into it and encodes the hint through the VAE given to the apply node."""
+    comfy_importable()
+    import comfy.cldm.dit_embedder as dit_embedder
+    import comfy.ops
+
+    def factory():
+        return dit_embedder.ControlNetEmbedder(
+            img_size=None, patch_size=2, in_chans=16, attention_head_dim=64, num_attention_heads=depth,
+            adm_in_channels=2048, num_layers=1, main_model_double=depth, double_y_emb=False,
+            device=None, dtype=torch.float32, operations=comfy.ops.disable_weight_init,
+        )  # fmt: skip
+
+    sd = _random_tensors(_shapes(factory), seed, torch.float32)
+    sd["control_type"] = torch.tensor(2.0)
+    return _save(sd, path, torch.float16)
