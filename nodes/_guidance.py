@@ -117,10 +117,18 @@ def encode_prompt(clip, prompt: str, view_texts: dict[str, str]) -> list:
 
 
 def view_conditionings(positive: list) -> dict[str, list] | None:
-    """The per-view CONDITIONING that :func:`encode_prompt` put in ``positive``, or None."""
+    """The per-view CONDITIONING that :func:`encode_prompt` put in ``positive``, or None.
+
+    Options set on ``positive`` after the encoding (Flux's ``guidance`` from FluxGuidance, SDXL's
+    sizes from a conditioning node) are carried over to each view's conditioning where it lacks
+    them; its own encoding (``pooled_output``, an attention mask) stays."""
     for _, opts in positive:
         if VIEW_PROMPTS_KEY in opts:
-            return opts[VIEW_PROMPTS_KEY]
+            shared = {k: v for k, v in opts.items() if k not in (VIEW_PROMPTS_KEY, "control")}
+            return {
+                name: [[emb, {**shared, **view_opts}] for emb, view_opts in cond]
+                for name, cond in opts[VIEW_PROMPTS_KEY].items()
+            }
     return None
 
 
@@ -279,13 +287,17 @@ class ComfyGuidance:
         guider.set_conds(positive, self.negative)
         guider.set_cfg(self.cfg)
         sigmas = torch.tensor([sigma, 0.0])
-        # The guider takes VAE-space latents and applies the model's latent scaling itself.
-        guider.sample(
-            noise,
-            self.latent_format.process_out(latents),
-            comfy.samplers.KSAMPLER(one_call),
-            sigmas,
-            disable_pbar=True,
-            seed=0,
-        )
-        return out["x0"].float().to(latents.device)
+        # The guider takes VAE-space latents and applies the model's latent scaling itself. It runs
+        # in inference mode, as ComfyUI's samplers do: ControlNets update their weights in place on
+        # their first call (SD3.5's copies the model's patch embedding), and those are inference
+        # tensors. The clone makes the prediction an ordinary tensor again.
+        with torch.inference_mode():
+            guider.sample(
+                noise,
+                self.latent_format.process_out(latents),
+                comfy.samplers.KSAMPLER(one_call),
+                sigmas,
+                disable_pbar=True,
+                seed=0,
+            )
+        return out["x0"].float().to(latents.device).clone()

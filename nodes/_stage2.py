@@ -16,7 +16,7 @@ from ..flashtex.stage2.sds import SDSConfig
 from ..flashtex.stage2.train import train_texture
 from ..flashtex.texture.bake import ensure_uv
 from ._common import keep_device, progress, work_device
-from ._guidance import ComfyGuidance, SDSControl, view_conditionings
+from ._guidance import ComfyGuidance, SDSControl, check_servable, view_conditionings
 from ._inputs import check_memory
 
 WARMUP = Schedule().warmup  # reconstruction-only steps first (official code: 50)
@@ -59,8 +59,10 @@ def guidance_recipe(
     ``positive``, else ``positive`` for every view.
 
     Raises:
-        ValueError: a ControlNet on the conditioning without ``control`` (naming the fix).
+        ValueError: a model SDS cannot serve (:func:`check_servable`: before any work), or a
+            ControlNet on the conditioning without ``control`` (naming the fix).
     """
+    check_servable(model, vae)
     if control is None and any("control" in opts for _, opts in [*positive, *negative]):
         raise ValueError(
             "the conditioning carries a ControlNet but sds_control is not connected, so every SDS view "

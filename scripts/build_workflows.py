@@ -33,8 +33,8 @@ SDS_DEFAULTS = {"cfg": 50.0, "warmup": 50, "batch_size": 4}
 MODELS_NOTE = """
 **Model files** (ComfyUI/models/...):
 
-| file | folder | from (Hugging Face) |
-|---|---|---|
+| file | folder | from (Hugging Face) | size |
+|---|---|---|---|
 {rows}
 
 `python -m flashtex texture MESH "PROMPT"` checks these on the server and lists what is missing.
@@ -50,6 +50,20 @@ FILES = {
     "light": "lightcontrolnet.safetensors",
     "depth": "control_v11f1p_sd15_depth.pth",
     "taesd": "taesd",
+    "sdxl": "sd_xl_base_1.0.safetensors",
+    "sdxl_depth": "control-lora-depth-rank128.safetensors",
+    "taesdxl": "taesdxl",
+    "sd35": "sd3.5_large_fp8_scaled.safetensors",
+    "sd35_depth": "sd3.5_large_controlnet_depth.safetensors",
+    "taesd3": "taesd3",
+    "flux": "flux1-dev.safetensors",
+    "clip_l": "clip_l.safetensors",
+    "t5": "t5xxl_fp8_e4m3fn_scaled.safetensors",
+    "flux_depth": "flux-depth-controlnet-v3.safetensors",
+    "taef1": "taef1",
+    "zimage": "z_image_turbo_bf16.safetensors",
+    "qwen3": "qwen_3_4b.safetensors",
+    "ae": "ae.safetensors",
 }
 
 
@@ -62,7 +76,7 @@ def models_note(*keys: str) -> str:
             names += f" (download {' + '.join(f'`{f}`' for f in m.files)} and rename)"
         if m.note:
             names += f"; {m.note}"
-        rows.append(f"| {names} | `{m.folder}` | `{m.repo}` |")
+        rows.append(f"| {names} | `{m.folder}` | `{m.repo}` | {m.size or '-'} |")
     return MODELS_NOTE.format(rows="\n".join(rows))
 
 
@@ -294,6 +308,249 @@ def text_note(template: str, *models: str) -> str:
     )
 
 
+# The model families beside SD1.5: each paints a 2x2 sheet of 1024^2 views (2048^2) with its own depth
+# control, and guides SDS with the same model at 1024^2 (the albedo variant: a depth ControlNet judges
+# geometry, not light). Z-Image has no structure control in core ComfyUI 0.3.75, so its graph refines
+# LightControlNet's SD1.5 sheet instead (img2img) and its SDS runs without a ControlNet, shaded.
+BIG_SHEET, BIG_VIEW = 2048, 1024
+
+
+def family_stage2(
+    model: list,
+    positive: list,
+    negative: list,
+    sds_vae: str,
+    cfg: float,
+    control: list | None,
+    sheet: list,
+    prefix: str,
+) -> dict:
+    """GridSplit of ``sheet``, the hash grid, SDS from ``model`` through ``sds_vae``, SDSOptimize at
+    1024^2 and the result nodes (ids 30 and up)."""
+    guidance = {"model": model, "positive": positive, "negative": negative, "vae": ["31", 0], "cfg": cfg}
+    if control is not None:
+        guidance["sds_control"] = control
+    return {
+        "30": ("FlashTexGridSplit", {"image": sheet}, None),
+        "31": ("VAELoader", {"vae_name": sds_vae}, f"{sds_vae.upper()} (SDS encoder)"),
+        "32": ("FlashTexHashGridTexture", {}, None),
+        "33": ("FlashTexSDSGuidance", guidance, None),
+        "34": ("FlashTexStage2Settings", {}, None),
+        "35": (
+            "FlashTexSDSOptimizeV2",
+            {
+                "mesh": [MESH, 0],
+                "texture": ["32", 0],
+                "reference_views": ["30", 0],
+                "views": [CONDITION, 1],
+                "light": [CONDITION, 2],
+                "guidance": ["33", 0],
+                "settings": ["34", 0],
+                "resolution": BIG_VIEW,
+            },
+            None,
+        ),  # fmt: skip
+        **result_nodes("36", ["35", 1], ["35", 0], prefix, [LIGHT, 0] if control is None else None),
+    }
+
+
+def depth_family(
+    loaders: dict,
+    model: list,
+    clip: list,
+    vae: list,
+    control_file: str,
+    latent: str,
+    sampler: dict,
+    sds_vae: str,
+    sds_cfg: float,
+    strength: float,
+    control_vae: bool = False,
+    flux_guidance: float | None = None,
+    prefix: str = "flashtex/texture",
+) -> dict:
+    """Stage 1 on a depth sheet with the family's ControlNet, stage 2 with SDS from the same model."""
+    positive = [POS, 0]
+    graph = {
+        MESH: ("FlashTexLoadMesh", {"mesh_file": "built-in: vase"}, None),
+        LIGHT: ("FlashTexEnvironmentLight", {}, None),
+        CONDITION: (
+            "FlashTexRenderLightCondition",
+            {"mesh": [MESH, 0], "light": [LIGHT, 0], "mode": "depth", "tile_size": BIG_VIEW},
+            None,
+        ),
+        **loaders,
+        POS: ("FlashTexTextEncode", {"clip": clip, "text": POSITIVE}, "Positive prompt"),
+        NEG: ("CLIPTextEncode", {"clip": clip, "text": NEGATIVE}, "Negative prompt"),
+        CN: ("ControlNetLoader", {"control_net_name": control_file}, None),
+    }
+    if flux_guidance is not None:
+        graph["20"] = ("FluxGuidance", {"conditioning": [POS, 0], "guidance": flux_guidance}, None)
+        positive = ["20", 0]
+    apply = {"positive": positive, "negative": [NEG, 0], "control_net": [CN, 0], "image": [CONDITION, 0],
+             "strength": strength}  # fmt: skip
+    if control_vae:
+        apply["vae"] = vae
+    graph.update({
+        APPLY: ("FlashTexLightControlNetApply", apply, None),
+        LATENT: (latent, {"width": BIG_SHEET, "height": BIG_SHEET, "batch_size": 1}, None),
+        SAMPLER: (
+            "KSampler",
+            {"model": model, "positive": [APPLY, 0], "negative": [APPLY, 1], "latent_image": [LATENT, 0],
+             "seed": 0, **sampler},
+            None,
+        ),
+        DECODE: ("VAEDecode", {"samples": [SAMPLER, 0], "vae": vae}, None),
+        SHEET: ("PreviewImage", {"images": [DECODE, 0]}, "Reference sheet"),
+    })  # fmt: skip
+    graph.update(
+        family_stage2(model, [APPLY, 0], [APPLY, 1], sds_vae, sds_cfg, [APPLY, 2], [DECODE, 0], prefix)
+    )
+    return graph
+
+
+def zimage_refine() -> dict:
+    """LightControlNet's SD1.5 sheet (4 x 512^2), upscaled to 2048^2 and repainted by Z-Image at low
+    denoise, so the views keep the geometry and the even light stage 1 gave them; SDS from Z-Image."""
+    graph = text_to_texture("v1-5-pruned-emaonly.safetensors", "lightcontrolnet.safetensors", depth=False)
+    graph = {k: v for k, v in graph.items() if k in (MESH, LIGHT, CONDITION, CKPT, POS, NEG, CN, APPLY, LATENT,
+                                                     SAMPLER, DECODE, SHEET)}  # fmt: skip
+    graph[SHEET] = ("PreviewImage", {"images": [DECODE, 0]}, "SD1.5 sheet")
+    graph.update({
+        "20": ("ImageScale", {"image": [DECODE, 0], "upscale_method": "lanczos", "width": BIG_SHEET,
+                              "height": BIG_SHEET, "crop": "disabled"}, None),
+        "21": ("UNETLoader", {"unet_name": FILES["zimage"]}, None),
+        "22": ("CLIPLoader", {"clip_name": FILES["qwen3"], "type": "lumina2"}, None),
+        "23": ("VAELoader", {"vae_name": FILES["ae"]}, None),
+        "24": ("FlashTexTextEncode", {"clip": ["22", 0], "text": POSITIVE}, "Positive prompt (Z-Image)"),
+        "25": ("CLIPTextEncode", {"clip": ["22", 0], "text": ""}, "Negative prompt (Z-Image, unused at CFG 1)"),
+        "26": ("VAEEncode", {"pixels": ["20", 0], "vae": ["23", 0]}, None),
+        "27": ("KSampler", {"model": ["21", 0], "positive": ["24", 0], "negative": ["25", 0],
+                            "latent_image": ["26", 0], "seed": 0, "steps": 8, "cfg": 1.0, "sampler_name": "euler",
+                            "scheduler": "simple", "denoise": 0.35}, None),
+        "28": ("VAEDecode", {"samples": ["27", 0], "vae": ["23", 0]}, None),
+        "29": ("PreviewImage", {"images": ["28", 0]}, "Reference sheet (Z-Image)"),
+    })  # fmt: skip
+    graph.update(
+        family_stage2(["21", 0], ["24", 0], ["25", 0], "taef1", 1.0, None, ["28", 0], "flashtex/texture")
+    )
+    return graph
+
+
+FAMILY_NOTE = """## FlashTex on {family}
+
+{what}
+
+1. {mesh}
+2. Prompt in **Positive prompt**; queue.
+
+{result}
+
+{settings}
+{models}
+{missing}
+
+**Sizes, time and memory:** the views are 1024^2 (a 2048^2 sheet) and stage 2 fits and distils at 1024^2. GPU memory and time of this graph are **not measured** (no GPU with the real weights has run it); the model files above total {total}. Every node of it runs end to end in the pack's tests on random-weight stand-ins of these files (`python scripts/stand_in_models.py MODELS_DIR` writes them), which tests the wiring, not the pictures.
+
+{sds}
+"""
+
+FAMILY_TEXT = {
+    "flashtex_sdxl": (
+        "SDXL",
+        "SDXL paints the four views on RenderLightCondition's depth sheet, held by Stability's depth control-LoRA; SDS from the same SDXL with the control re-rendered per view (albedo: a depth control judges geometry, not light, so lighting can end up in the albedo). Any SDXL fine-tune works in **Load Checkpoint**.",
+        "SDS: CFG 50, TAESDXL as the encoder.",
+    ),
+    "flashtex_sd35": (
+        "SD3.5 Large",
+        "SD3.5 Large paints the depth sheet with Stability's SD3.5 depth ControlNet (it encodes the depth image through the VAE, so LightControlNetApply gets the checkpoint's VAE); SDS from the same model, a rectified flow (albedo variant).",
+        "SDS: CFG 50, TAESD3 as the encoder; the noise level is matched to SD1.5's in signal-to-noise (docs/design.md).",
+    ),
+    "flashtex_flux": (
+        "FLUX.1 [dev]",
+        "FLUX.1 [dev] paints the depth sheet held by XLabs' depth ControlNet (ControlNetLoader reads it); FLUX.1 [dev] is guidance-distilled, so **FluxGuidance** (3.5) sets the guidance, the KSampler's CFG is 1 and the negative prompt is not used. SDS from the same model with the ControlNet re-rendered per view (albedo variant).",
+        "SDS: CFG 1 with the conditioning's Flux guidance, TAEF1 as the encoder.",
+    ),
+    "flashtex_zimage_refine": (
+        "Z-Image Turbo (refining LightControlNet's sheet)",
+        "Core ComfyUI 0.3.75 has no depth or structure control for Z-Image, so this graph takes the relightable route: LightControlNet on SD1.5 paints the evenly lit 2x2 sheet (4 x 512^2, held by the mesh's light conditioning), **ImageScale** takes it to 2048^2 and Z-Image Turbo repaints it at denoise 0.35 (8 steps, CFG 1), which keeps the geometry and the even light stage 1 gave while adding Z-Image's detail. SDS from Z-Image, without a ControlNet, shades its renders under the turned light (relightable). Whether the lighting survives the repaint is not measured yet (it needs the real weights).",
+        "SDS: CFG 1 (Z-Image Turbo is distilled), no ControlNet, TAEF1 as the encoder (Z-Image uses FLUX.1's latents).",
+    ),
+}
+FAMILY_MODELS = {
+    "flashtex_sdxl": ("sdxl", "sdxl_depth", "taesdxl"),
+    "flashtex_sd35": ("sd35", "sd35_depth", "taesd3"),
+    "flashtex_flux": ("flux", "clip_l", "t5", "ae", "flux_depth", "taef1"),
+    "flashtex_zimage_refine": ("sd15", "light", "zimage", "qwen3", "ae", "taef1"),
+}
+
+
+def family_note(name: str) -> str:
+    family, what, sds = FAMILY_TEXT[name]
+    keys = FAMILY_MODELS[name]
+    total = sum(float(MODEL_FILES[FILES[k]].size.split()[0]) * (1e-3 if "MB" in MODEL_FILES[FILES[k]].size else 1)
+                for k in keys if MODEL_FILES[FILES[k]].size)  # fmt: skip
+    return FAMILY_NOTE.format(
+        family=family, what=what, mesh=MESH_NOTE, result=RESULT_NOTE.format(prefix="flashtex/texture"),
+        settings=SETTINGS_NOTE, models=models_note(*keys), missing=MISSING_NOTE, total=f"about {total:.0f} GB",
+        sds=sds,
+    )  # fmt: skip
+
+
+FAMILY_GRAPHS = {
+    "flashtex_sdxl": depth_family(
+        {CKPT: ("CheckpointLoaderSimple", {"ckpt_name": "sd_xl_base_1.0.safetensors"}, None)},
+        [CKPT, 0],
+        [CKPT, 1],
+        [CKPT, 2],
+        "control-lora-depth-rank128.safetensors",
+        "EmptyLatentImage",
+        {"steps": 25, "cfg": 7.0, "sampler_name": "dpmpp_2m", "scheduler": "karras"},
+        "taesdxl",
+        50.0,
+        0.8,
+    ),
+    "flashtex_sd35": depth_family(
+        {CKPT: ("CheckpointLoaderSimple", {"ckpt_name": "sd3.5_large_fp8_scaled.safetensors"}, None)},
+        [CKPT, 0],
+        [CKPT, 1],
+        [CKPT, 2],
+        "sd3.5_large_controlnet_depth.safetensors",
+        "EmptySD3LatentImage",
+        {"steps": 28, "cfg": 4.5, "sampler_name": "euler", "scheduler": "sgm_uniform"},
+        "taesd3",
+        50.0,
+        0.8,
+        control_vae=True,
+    ),
+    "flashtex_flux": depth_family(
+        {
+            CKPT: ("UNETLoader", {"unet_name": "flux1-dev.safetensors"}, None),
+            "21": (
+                "DualCLIPLoader",
+                {
+                    "clip_name1": "clip_l.safetensors",
+                    "clip_name2": "t5xxl_fp8_e4m3fn_scaled.safetensors",
+                    "type": "flux",
+                },
+                None,
+            ),
+            "22": ("VAELoader", {"vae_name": "ae.safetensors"}, None),
+        },  # fmt: skip
+        [CKPT, 0],
+        ["21", 0],
+        ["22", 0],
+        "flux-depth-controlnet-v3.safetensors",
+        "EmptySD3LatentImage",
+        {"steps": 20, "cfg": 1.0, "sampler_name": "euler", "scheduler": "simple"},
+        "taef1",
+        1.0,
+        0.7,
+        flux_guidance=3.5,
+    ),
+    "flashtex_zimage_refine": zimage_refine(),
+}
+
 WORKFLOWS = {
     "flashtex_relightable": (
         text_to_texture("v1-5-pruned-emaonly.safetensors", "lightcontrolnet.safetensors", depth=False),
@@ -348,6 +605,7 @@ WORKFLOWS = {
             mesh=MESH_NOTE, result=RESULT_NOTE.format(prefix="flashtex/reference"), **CPU_TIMES
         ),
     ),
+    **{name: (graph, family_note(name)) for name, graph in FAMILY_GRAPHS.items()},
     "flashtex_relight_preview": (
         {
             "1": ("FlashTexLoadMesh", {"mesh_file": "built-in: textured vase"}, None),

@@ -158,9 +158,13 @@ def save_sdxl_checkpoint(path: str | Path, seed: int = 0) -> Path:
     (``conditioner.embedders.1.model.transformer.*``) and the 4-channel VAE (``first_stage_model.*``)."""
     sd = {f"model.diffusion_model.{k}": v for k, v in sdxl_unet_state_dict(seed).items()}
     clip_l = clip_l_state_dict(seed)
-    sd.update({f"conditioner.embedders.0.transformer.{k}": v for k, v in clip_l.items() if k.startswith("text_")})
+    sd.update(
+        {f"conditioner.embedders.0.transformer.{k}": v for k, v in clip_l.items() if k.startswith("text_")}
+    )
     sd = {k: v for k, v in sd.items() if not k.endswith("text_projection.weight")}  # SDXL's CLIP-L has none
-    sd.update({f"conditioner.embedders.1.model.transformer.{k}": v for k, v in clip_g_state_dict(seed + 1).items()})
+    sd.update(
+        {f"conditioner.embedders.1.model.transformer.{k}": v for k, v in clip_g_state_dict(seed + 1).items()}
+    )
     sd.update({f"first_stage_model.{k}": v for k, v in kl_vae_state_dict(4, seed + 2).items()})
     return _save(sd, path, torch.float16)
 
@@ -177,7 +181,11 @@ def save_sdxl_control_lora(path: str | Path, seed: int = 0) -> Path:
     def factory():
         cfg = {k: v for k, v in SDXL_UNET_CONFIG.items() if k != "out_channels"}
         return comfy.cldm.cldm.ControlNet(
-            **cfg, **SDXL_HEADS, hint_channels=3, dtype=torch.float32, operations=comfy.ops.disable_weight_init
+            **cfg,
+            **SDXL_HEADS,
+            hint_channels=3,
+            dtype=torch.float32,
+            operations=comfy.ops.disable_weight_init,
         )
 
     own = ("input_hint_block.", "zero_convs.", "middle_block_out.")
@@ -248,3 +256,127 @@ def save_sd35_controlnet(path: str | Path, seed: int = 0, depth: int = 2) -> Pat
     sd = _random_tensors(_shapes(factory), seed, torch.float32)
     sd["control_type"] = torch.tensor(2.0)
     return _save(sd, path, torch.float16)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Flux and Z-Image: the width is fixed by ComfyUI's detection (hidden 3072 for Flux, dim 3840 for
+# Z-Image), so a stand-in is one block at full width. The text context width comes from the file:
+# 4096 (T5-XXL) and 2560 (Qwen3-4B) for files the real text encoders feed, smaller for tests whose
+# text encoder is built small in memory (tests/comfy_test_nodes).
+
+T5_WIDTH, QWEN3_4B_WIDTH = 4096, 2560
+
+
+def _norm_scales_to_one(sd: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    for name, t in sd.items():
+        if name.endswith(".scale") and t.ndim == 1:  # RMSNorm gains (q/k norms): 0 would silence them
+            t.fill_(1.0)
+    return sd
+
+
+def flux_config(context_dim: int = T5_WIDTH, in_channels: int = 16) -> dict:
+    """FLUX.1 [dev] at one double block (ComfyUI fixes hidden 3072, 24 heads, axes [16, 56, 56])."""
+    return {
+        "image_model": "flux", "axes_dim": [16, 56, 56], "num_heads": 24, "mlp_ratio": 4.0, "theta": 10000,
+        "out_channels": 16, "qkv_bias": True, "patch_size": 2, "in_channels": in_channels,
+        "hidden_size": 3072, "context_in_dim": context_dim, "vec_in_dim": 768, "depth": 1,
+        "depth_single_blocks": 0, "guidance_embed": True,
+    }  # fmt: skip
+
+
+def save_flux_dev(path: str | Path, context_dim: int = T5_WIDTH, seed: int = 0) -> Path:
+    """A FLUX.1 [dev] diffusion model for UNETLoader (``supported_models.Flux``: guidance-distilled,
+    CONST flow, 16-channel Flux latents), bf16: 404M parameters (0.8 GB) at the T5 width."""
+    comfy_importable()
+    import comfy.ldm.flux.model
+    import comfy.ops
+
+    config = flux_config(context_dim)
+    shapes = _shapes(lambda: comfy.ldm.flux.model.Flux(**config, operations=comfy.ops.disable_weight_init))
+    sd = _norm_scales_to_one(_random_tensors(shapes, seed, torch.float32))
+    return _save(sd, path, torch.bfloat16)
+
+
+def save_flux_depth_controlnet(path: str | Path, context_dim: int = T5_WIDTH, seed: int = 0) -> Path:
+    """An XLabs-format Flux ControlNet (``flux-depth-controlnet-v3`` kind, one block, bf16, 382M
+    parameters): ``controlnet_blocks.*`` beside Flux's own blocks and a pixel hint block, which
+    ControlNetLoader detects without needing a VAE."""
+    comfy_importable()
+    import comfy.ldm.flux.controlnet
+    import comfy.ops
+
+    config = flux_config(context_dim)
+    shapes = _shapes(
+        lambda: comfy.ldm.flux.controlnet.ControlNetFlux(**config, operations=comfy.ops.disable_weight_init)
+    )
+    sd = _norm_scales_to_one(_random_tensors(shapes, seed, torch.float32, _controlnet_gain))
+    return _save(sd, path, torch.bfloat16)
+
+
+def save_flux_vae(path: str | Path, seed: int = 2) -> Path:
+    """The 16-channel Flux autoencoder (``ae.safetensors`` kind, 83.8M parameters, fp16) for VAELoader."""
+    return _save(kl_vae_state_dict(16, seed), path, torch.float16)
+
+
+def zimage_config(context_dim: int = QWEN3_4B_WIDTH) -> dict:
+    """Z-Image (Turbo) at one layer: ComfyUI's ZImage needs dim 3840 (30 heads, axes [32, 48, 48])."""
+    return {
+        "image_model": "lumina2", "patch_size": 2, "in_channels": 16, "dim": 3840,
+        "cap_feat_dim": context_dim, "n_layers": 1, "qk_norm": True, "n_heads": 30, "n_kv_heads": 30,
+        "axes_dims": [32, 48, 48], "axes_lens": [1536, 512, 512], "rope_theta": 256.0,
+        "ffn_dim_multiplier": 8.0 / 3.0, "z_image_modulation": True, "time_scale": 1000.0,
+        "pad_tokens_multiple": 32,
+    }  # fmt: skip
+
+
+def save_zimage(path: str | Path, context_dim: int = QWEN3_4B_WIDTH, seed: int = 0) -> Path:
+    """A Z-Image diffusion model for UNETLoader (``supported_models.ZImage``: CONST flow with shift 3,
+    Flux latents), bf16: one layer, 0.9B parameters (1.8 GB); a model of no layers ignores the text."""
+    comfy_importable()
+    import comfy.ldm.lumina.model
+    import comfy.ops
+
+    config = zimage_config(context_dim)
+    shapes = _shapes(
+        lambda: comfy.ldm.lumina.model.NextDiT(**config, operations=comfy.ops.disable_weight_init)
+    )
+    sd = _norm_scales_to_one(_random_tensors(shapes, seed, torch.float32))
+    return _save(sd, path, torch.bfloat16)
+
+
+# Small text encoders of the real classes, for tests: ComfyUI's loader nodes build T5-XXL (4.8B
+# parameters) and Qwen3-4B (4.0B) at full size whatever the file holds, so a test server builds them
+# small through comfy.sd.load_clip's model_options (tests/comfy_test_nodes: FlashTexTestTextEncoder).
+T5_TINY = {"num_layers": 1, "d_model": 64, "d_ff": 128, "num_heads": 2, "d_kv": 32}
+QWEN3_TINY = {
+    "hidden_size": 64, "intermediate_size": 128, "num_hidden_layers": 3, "num_attention_heads": 2,
+    "num_key_value_heads": 1,
+}  # fmt: skip
+TINY_TEXT_WIDTH = 64
+
+
+def save_tiny_t5(path: str | Path, seed: int = 5) -> Path:
+    """A T5 encoder of :data:`T5_TINY` (ComfyUI's T5 class), bf16, with the one key ComfyUI's T5-XXL
+    detection reads (``encoder.block.23...wi_1``) as a 1-element dummy."""
+    comfy_importable()
+    import comfy.ops
+    import comfy.text_encoders.t5
+
+    config = {
+        **json.loads((COMFY_DIR / "comfy" / "text_encoders" / "t5_config_xxl.json").read_text()),
+        **T5_TINY,
+    }
+    shapes = _shapes(lambda: comfy.text_encoders.t5.T5(config, None, None, comfy.ops.disable_weight_init))
+    sd = _random_tensors(shapes, seed, torch.float32)
+    sd["encoder.block.23.layer.1.DenseReluDense.wi_1.weight"] = torch.zeros(1, 4096)
+    return _save(sd, path, torch.bfloat16)
+
+
+def save_tiny_qwen3(path: str | Path, seed: int = 7) -> Path:
+    """A Qwen3 text encoder of :data:`QWEN3_TINY` (ComfyUI's Qwen3_4B class), bf16."""
+    comfy_importable()
+    import comfy.ops
+    import comfy.text_encoders.llama as llama
+
+    shapes = _shapes(lambda: llama.Qwen3_4B(QWEN3_TINY, None, None, comfy.ops.disable_weight_init))
+    return _save(_random_tensors(shapes, seed, torch.float32), path, torch.bfloat16)

@@ -83,6 +83,8 @@ FAST_INPUTS: dict[str, dict] = {
     "FlashTexSDSGuidance": {"batch_size": 2},
     "FlashTexRenderViews": {"tile_size": 64},
     "EmptyLatentImage": {"width": 128, "height": 128},
+    "EmptySD3LatentImage": {"width": 128, "height": 128},
+    "ImageScale": {"width": 128, "height": 128},
     "KSampler": {"steps": 2},
     "SaveAnimatedWEBP": {"method": "fastest"},
 }

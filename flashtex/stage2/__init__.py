@@ -5,7 +5,8 @@
 * :mod:`~flashtex.stage2.config`, :mod:`~flashtex.stage2.context`, :mod:`~flashtex.stage2.schedule`:
   the run's settings, what a term sees at a step, and when each kind of term runs.
 * Terms: :mod:`~flashtex.stage2.reconstruction`, :mod:`~flashtex.stage2.regularisers`,
-  :mod:`~flashtex.stage2.priors`, :mod:`~flashtex.stage2.fill`, :mod:`~flashtex.stage2.sds`.
+  :mod:`~flashtex.stage2.priors`, :mod:`~flashtex.stage2.fill`, :mod:`~flashtex.stage2.noise_level`,
+  :mod:`~flashtex.stage2.sds`.
 * :mod:`~flashtex.stage2.init_from_colors`: start a field from a file's own colours.
 
 Imports every layer below it; :mod:`flashtex.client` and the nodes sit above.
