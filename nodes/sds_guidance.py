@@ -26,7 +26,10 @@ class SDSGuidance(io.ComfyNode):
             "random views under a turned light and the model (with the ControlNet re-rendered per view) "
             "pulls them towards the prompt. Defaults are the paper's.",
             inputs=[
-                io.Model.Input("model", tooltip="The image MODEL (SD1.5, SDXL, SD3.5, FLUX.1, Z-Image, Qwen-Image or a fine-tune)."),
+                io.Model.Input(
+                    "model",
+                    tooltip="The image MODEL (SD1.5, SDXL, SD3.5, FLUX.1, Z-Image, Qwen-Image, a fine-tune).",
+                ),
                 io.Conditioning.Input(
                     "positive", tooltip="From LightControlNetApply; FlashTex TextEncode adds view prompts."
                 ),
@@ -44,7 +47,8 @@ class SDSGuidance(io.ComfyNode):
                     min=1.0,
                     max=200.0,
                     step=0.5,
-                    tooltip="SDS guidance scale (paper: 50); 1 for guidance-distilled models (FLUX.1 [dev]: set FluxGuidance).",
+                    tooltip="SDS guidance scale (paper: 50); 1 for guidance-distilled models (FLUX.1 [dev]: "
+                    "set FluxGuidance).",
                 ),
                 f("lambda_sds", default=S.lambda_sds, min=0.0, max=1e4, tooltip="Weight of the SDS loss."),
                 f(

@@ -31,7 +31,11 @@ def _sds_inputs() -> list:
     """The diffusion side of stage 2; all optional, so graphs without a model keep working."""
     f = io.Float.Input
     return [
-        io.Model.Input("model", optional=True, tooltip="The image MODEL (SD1.5, SDXL, SD3.5, FLUX.1, Z-Image or a fine-tune): turns on SDS."),
+        io.Model.Input(
+            "model",
+            optional=True,
+            tooltip="The image MODEL (SD1.5, SDXL, SD3.5, FLUX.1, Z-Image, a fine-tune): SDS.",
+        ),
         io.Conditioning.Input(
             "positive", optional=True, tooltip="From LightControlNetApply (or a text encode)."
         ),

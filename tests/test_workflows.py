@@ -187,7 +187,10 @@ def test_api_workflow_runs(path, comfy, object_info, test_files):
     graph = load(path)
     loaders = _model_loaders(graph, object_info)
     if loaders:
-        pytest.skip(f"{path.name} needs {', '.join(loaders)}: run in tests/nodes/test_model_workflows.py")
+        pytest.skip(
+            f"{path.name} needs {', '.join(loaders)}: run in tests/nodes/test_model_workflows.py "
+            "or tests/nodes/test_family_workflows.py"
+        )
     for need in needed_files(graph, object_info):
         key = (need.class_type, need.input)
         assert key in test_files, f"{path.name}: no test file for {key}; add one to the test_files fixture"
