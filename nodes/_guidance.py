@@ -231,8 +231,11 @@ class ComfyGuidance:
             comfy.model_management.load_models_gpu([vae.patcher])
             # ComfyUI loads weights inside inference mode, and autograd cannot save inference tensors
             # for the backward pass: train through a private copy of the encoding half, frozen.
+            # Image VAEs encode without their decoder, so the copy leaves it out; a video VAE's
+            # encoder resets the decoder's frame cache too (Wan's), so it is copied whole.
             model = vae.first_stage_model
-            skip = {id(getattr(model, n)): None for n in DECODER_PARTS if getattr(model, n, None) is not None}
+            parts = DECODER_PARTS if getattr(vae, "latent_dim", 2) == 2 else ()
+            skip = {id(getattr(model, n)): None for n in parts if getattr(model, n, None) is not None}
             self._encoder = copy.deepcopy(model, memo=skip).requires_grad_(False)
         x = vae.process_input(images.movedim(-1, 1)).to(vae.device, vae.vae_dtype)
         if getattr(vae, "latent_dim", 2) == 3:

@@ -380,3 +380,43 @@ def save_tiny_qwen3(path: str | Path, seed: int = 7) -> Path:
 
     shapes = _shapes(lambda: llama.Qwen3_4B(QWEN3_TINY, None, None, comfy.ops.disable_weight_init))
     return _save(_random_tensors(shapes, seed, torch.float32), path, torch.bfloat16)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Qwen-Image: video-VAE latents (Wan 2.1, 5-D with one frame); widths fixed as Flux's are.
+
+QWEN_IMAGE_CONTEXT = 3584  # Qwen2.5-VL-7B's width, fixed by ComfyUI's QwenImage (joint_attention_dim)
+
+
+def qwen_image_state_dict(seed: int = 0) -> dict[str, torch.Tensor]:
+    """Qwen-Image's transformer at one layer (``supported_models.QwenImage``: CONST flow, Wan21
+    latents), fp32: 380M parameters (the width, 24 heads of 128, is fixed by ComfyUI's detection)."""
+    comfy_importable()
+    import comfy.ldm.qwen_image.model
+    import comfy.ops
+
+    def factory():
+        return comfy.ldm.qwen_image.model.QwenImageTransformer2DModel(
+            image_model="qwen_image", in_channels=64, num_layers=1, operations=comfy.ops.disable_weight_init
+        )
+
+    return _norm_scales_to_one(_random_tensors(_shapes(factory), seed, torch.float32))
+
+
+def wan21_vae_state_dict(dim: int = 8, seed: int = 2) -> dict[str, torch.Tensor]:
+    """A Wan 2.1 video VAE (Qwen-Image's) of base width ``dim`` (96 in the real file; ComfyUI reads it
+    off ``decoder.head.0.gamma``, so 8 loads: 0.9M parameters), fp32: 16-channel 5-D latents."""
+    comfy_importable()
+    import comfy.ldm.wan.vae
+
+    def factory():
+        return comfy.ldm.wan.vae.WanVAE(
+            dim=dim, z_dim=16, dim_mult=[1, 2, 4, 4], num_res_blocks=2, attn_scales=[],
+            temperal_downsample=[False, True, True], dropout=0.0,
+        )  # fmt: skip
+
+    sd = _random_tensors(_shapes(factory), seed, torch.float32)
+    for name, t in sd.items():
+        if name.endswith(".gamma"):  # RMS norm gains
+            t.fill_(1.0)
+    return sd

@@ -199,3 +199,28 @@ def test_a_flipped_sign_drives_the_texture_away(g, tiny, ball):
     flipped = planted(g)[0]
     before, after = pull(flipped, tiny, ball, "flux", steps=6)
     assert after > before, (before, after)
+
+
+def test_qwen_image_with_its_video_vae_is_served(g, ball):
+    """Qwen-Image's Wan VAE makes 5-D latents (B, 16, 1, h, w): each view is encoded as a 1-frame clip,
+    the flow model denoises it, and the SDS gradient reaches the texture."""
+    import comfy.sd
+    import family_test_models as fam
+
+    model = comfy.sd.load_diffusion_model_state_dict(fam.qwen_image_state_dict())
+    vae = comfy.sd.VAE(sd=fam.wan21_vae_state_dict())
+    assert type(model.model.model_config).__name__ == "QwenImage" and vae.latent_dim == 3
+    gen = torch.Generator().manual_seed(0)
+    positive = [[torch.randn(1, 12, fam.QWEN_IMAGE_CONTEXT, generator=gen), {}]]
+    negative = [[torch.zeros(1, 12, fam.QWEN_IMAGE_CONTEXT), {}]]
+    guide = g.ComfyGuidance(model, positive, negative, vae, 4.0)
+    light = EnvironmentLight(studio_environment(32))
+    torch.manual_seed(0)
+    field = HashGridField(HashGridConfig(levels=4, log2_table_size=10, hidden=16))
+    term = SDSTerm(guide, light, SDSConfig(condition_mode=None, batch_size=2, canonical_every=0))
+    ctx = StepContext(60, field, ball, OptimizeConfig(resolution=RES), torch.Generator().manual_seed(0))
+    term(ctx).backward()
+    latents = guide.encode(term.last_render)
+    assert latents.shape == (2, 16, 1, RES // 8, RES // 8)
+    grad = torch.cat([p.grad.flatten() for p in field.parameters() if p.grad is not None])
+    assert torch.isfinite(grad).all() and grad.abs().sum() > 0
