@@ -6,7 +6,7 @@ one call per iteration on a batch of 4 views at 512^2, i.e. 8 UNet + ControlNet 
 the encoder is TAESD (random weights, the pack's recommended fast encoder). Per iteration,
 medians over ``--steps``:
 
-- diffusion: ``predict_noise`` (UNet + ControlNet with CFG, through ComfyUI)
+- diffusion: ``residual`` (UNet + ControlNet with CFG, through ComfyUI)
 - encoder: TAESD forward, plus its share of the backward pass (timed by a separate backward
   through the encoder alone on the same batch)
 - pack: everything else (random views, rasterising, conditioning render, field, shading,
@@ -53,7 +53,7 @@ class Timed:
 
     def __init__(self, inner) -> None:
         self.inner = inner
-        self.seconds = {"encode": 0.0, "predict_noise": 0.0}
+        self.seconds = {"encode": 0.0, "diffusion": 0.0}
         self.latents = None
 
     def encode(self, images):
@@ -62,13 +62,10 @@ class Timed:
         self.seconds["encode"] += time.perf_counter() - t
         return self.latents
 
-    def alpha_bar(self, t):
-        return self.inner.alpha_bar(t)
-
-    def predict_noise(self, *args):
+    def residual(self, *args):
         t = time.perf_counter()
-        out = self.inner.predict_noise(*args)
-        self.seconds["predict_noise"] += time.perf_counter() - t
+        out = self.inner.residual(*args)
+        self.seconds["diffusion"] += time.perf_counter() - t
         return out
 
 
@@ -127,7 +124,7 @@ def main() -> None:
     term = SDSTerm(guidance, light, SDSConfig(canonical_every=0))
     rows = []
     for step in range(args.steps + 1):  # the first step loads models and warms caches
-        guidance.seconds = {"encode": 0.0, "predict_noise": 0.0}
+        guidance.seconds = {"encode": 0.0, "diffusion": 0.0}
         t = time.perf_counter()
         opt.zero_grad(set_to_none=True)
         loss = term(StepContext(60 + step, field, mesh, config, gen))
@@ -141,7 +138,7 @@ def main() -> None:
         encoder_bwd = time.perf_counter() - tb
         row = {
             "total": total,
-            "diffusion": guidance.seconds["predict_noise"],
+            "diffusion": guidance.seconds["diffusion"],
             "encoder": guidance.seconds["encode"] + encoder_bwd,
         }
         row["pack"] = total - row["diffusion"] - row["encoder"]

@@ -326,7 +326,7 @@ def sds_split(models, size: dict, device: torch.device, log) -> dict:
         [[context, {}]], [[torch.zeros_like(context), {}]], control, sheet, 1.0, (0, 1)
     )
     guidance = g.ComfyGuidance(model, pos, neg, vae, 50.0, control)
-    seconds = {"encode": 0.0, "predict_noise": 0.0}
+    seconds = {"encode": 0.0, "diffusion": 0.0}
 
     class Timed:
         def encode(self, images):
@@ -338,15 +338,12 @@ def sds_split(models, size: dict, device: torch.device, log) -> dict:
             self.batch = images.detach()
             return out
 
-        def alpha_bar(self, t):
-            return guidance.alpha_bar(t)
-
-        def predict_noise(self, *args):
+        def residual(self, *args):
             sync(device)
             t = time.perf_counter()
-            out = guidance.predict_noise(*args)
+            out = guidance.residual(*args)
             sync(device)
-            seconds["predict_noise"] += time.perf_counter() - t
+            seconds["diffusion"] += time.perf_counter() - t
             return out
 
     timed = Timed()
@@ -359,7 +356,7 @@ def sds_split(models, size: dict, device: torch.device, log) -> dict:
     rows = []
     with torch.enable_grad():
         for step in range(size["sds_steps"] + 1):
-            seconds.update(encode=0.0, predict_noise=0.0)
+            seconds.update(encode=0.0, diffusion=0.0)
             sync(device)
             t = time.perf_counter()
             ctx = StepContext(60 + step, field, mesh, OptimizeConfig(resolution=res, iterations=400), gen)
@@ -375,8 +372,8 @@ def sds_split(models, size: dict, device: torch.device, log) -> dict:
             guidance.encode(images).sum().backward()
             sync(device)
             encoder = seconds["encode"] + time.perf_counter() - t
-            rows.append({"total": total, "diffusion": seconds["predict_noise"], "encoder": encoder,
-                         "pack": total - seconds["predict_noise"] - encoder})  # fmt: skip
+            rows.append({"total": total, "diffusion": seconds["diffusion"], "encoder": encoder,
+                         "pack": total - seconds["diffusion"] - encoder})  # fmt: skip
     rows = rows[1:]  # the first loads the models
     out = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
     out["pack_share"] = out["pack"] / out["total"]
