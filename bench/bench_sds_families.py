@@ -67,13 +67,23 @@ FAMILIES: dict[str, tuple] = {
 }  # fmt: skip
 
 
-def build(name: str, dtype: torch.dtype):
-    """The family's full-size model as a ModelPatcher with random weights (on the CPU)."""
+# The stand-ins' sizes (tests/family_test_models.py), for bench/gpu_check.py --smoke.
+SMOKE_CONFIGS = {
+    "sdxl": fam.SDXL_UNET_CONFIG, "sd35m": fam.mmdit_config(2), "sd35l": fam.mmdit_config(2),
+    "flux": fam.flux_config(), "zimage": fam.zimage_config(),
+}  # fmt: skip
+
+
+def build(name: str, dtype: torch.dtype, device: torch.device | None = None, smoke: bool = False):
+    """The family's full-size model (``smoke``: its stand-in's size) as a ModelPatcher with random
+    weights, built on the CPU, loaded by ComfyUI onto ``device`` (default the CPU)."""
     sd_test_models.comfy_importable()
     import comfy.model_patcher
     import comfy.supported_models
 
     cls_name, unet_config, *_ = FAMILIES[name]
+    if smoke:
+        unet_config = SMOKE_CONFIGS[name]
     config = getattr(comfy.supported_models, cls_name)(dict(unet_config))
     config.set_inference_dtype(dtype, None)
     model = config.get_model({})
@@ -82,7 +92,7 @@ def build(name: str, dtype: torch.dtype):
         if (n.endswith(".scale") or n.endswith("pos_embed")) and t.ndim >= 1:
             t.data.fill_(1.0) if n.endswith(".scale") else t.data.normal_(0, 0.02)
     cpu = torch.device("cpu")
-    return comfy.model_patcher.ModelPatcher(model, load_device=cpu, offload_device=cpu)
+    return comfy.model_patcher.ModelPatcher(model, load_device=device or cpu, offload_device=cpu)
 
 
 def parameters(name: str) -> int:

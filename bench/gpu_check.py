@@ -26,6 +26,10 @@ Parts (sizes of the full check; ``--smoke`` shrinks all of them):
     depth variant (stage 1 at strength 0.8, CFG 9; SDS renders plain base colour).
 (c) agreement of the renderer with the CPU torch rasteriser on the vase at 4 x 512^2: face ids,
     shaded image; on CUDA the same rasteriser (and nvdiffrast), on the CPU Embree.
+(d) the model families (``--parts d``, not in the default): for SDXL, SD3.5 Medium and Large,
+    FLUX.1 [dev] and Z-Image, a full-size random-weight diffusion model in bf16
+    (bench/bench_sds_families.py builds it) and the family's TAESD: one SDS iteration, batch 4 at
+    1024^2, split into diffusion / encoder / the pack's work, and the peak VRAM.
 
 The table goes to stdout, the figures as JSON to ``--out`` (default ``$OUT/gpu_check.json`` when
 ``OUT`` is set, else bench/out/). Targets (one H100; the paper: 4 min on an A100): relightable run
@@ -53,7 +57,7 @@ import numpy as np
 import torch
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
+sys.path[:0] = [str(ROOT), str(ROOT / "tests"), str(ROOT / "bench")]
 
 from guidance_stand_in import PoolGuidance  # noqa: E402
 
@@ -392,6 +396,70 @@ def part_b(size: dict, smoke: bool, device: torch.device, figures: dict, log) ->
         figures["b_depth"] = workflow(models, "depth", size, device, folder, log)
 
 
+def part_d(size: dict, smoke: bool, device: torch.device, figures: dict, log) -> None:
+    """One SDS iteration per model family (bench/bench_sds_families.py's models and conditioning)."""
+    import bench_sds_families as fams
+    import family_test_models
+    import sd_test_models
+
+    sd_test_models.comfy_importable()
+    import comfy.model_management
+    import comfy.sd
+
+    from flashtex.stage2.context import StepContext
+    from flashtex.stage2.sds import SDSTerm
+
+    g = __import__("comfy_inproc").guidance_module()
+    res = size["res"] if smoke else 1024
+    dtype = torch.bfloat16 if device.type == "cuda" else torch.float32
+    mesh = RenderMesh.from_mesh(ensure_uv(vase_mesh(), "auto", 1024), device)
+    light = EnvironmentLight(studio_environment()).to(device)
+    for name in fams.FAMILIES:
+        if smoke and name == "sd35l":
+            continue
+        t = time.perf_counter()
+        model = fams.build(name, dtype, device, smoke=smoke)
+        *_, cfg, channels = fams.FAMILIES[name]
+        vae = comfy.sd.VAE(sd=family_test_models.taesd_family_state_dict(channels))
+        positive, negative = fams.conditioning(name, torch.Generator().manual_seed(0))
+        positive = [[c.to(device), {k: v.to(device) if torch.is_tensor(v) else v for k, v in o.items()}]
+                    for c, o in positive]  # fmt: skip
+        negative = [[c.to(device), {k: v.to(device) if torch.is_tensor(v) else v for k, v in o.items()}]
+                    for c, o in negative]  # fmt: skip
+        timed = fams.Timed(g.ComfyGuidance(model, positive, negative, vae, cfg))
+        log(f"(d) {name}: built in {time.perf_counter() - t:.0f} s")
+        term = SDSTerm(timed, light, SDSConfig(condition_mode=None, batch_size=4, canonical_every=0))
+        field = HashGridField(size["grid"]).to(device)
+        opt = torch.optim.Adam(field.parameters(), lr=0.01)
+        gen = torch.Generator().manual_seed(0)
+        if device.type == "cuda":
+            torch.cuda.reset_peak_memory_stats(device)
+        rows = []
+        with torch.enable_grad():
+            for step in range(size["sds_steps"] + 1):
+                timed.seconds = {"encode": 0.0, "diffusion": 0.0}
+                sync(device)
+                t = time.perf_counter()
+                ctx = StepContext(60 + step, field, mesh, OptimizeConfig(resolution=res, iterations=400), gen)
+                opt.zero_grad(set_to_none=True)
+                term(ctx).backward()
+                opt.step()
+                sync(device)
+                total = time.perf_counter() - t
+                rows.append({"total": total, "diffusion": timed.seconds["diffusion"],
+                             "encoder": timed.seconds["encode"]})  # fmt: skip
+        rows = rows[1:]
+        out = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
+        out["pack_share"] = (out["total"] - out["diffusion"] - out["encoder"]) / out["total"]
+        if device.type == "cuda":
+            out["peak_vram_gib"] = torch.cuda.max_memory_allocated(device) / 2**30
+        figures[f"d_{name}"] = out
+        log(f"    {name}: {out}")
+        del model, timed, term
+        comfy.model_management.unload_all_models()
+        comfy.model_management.soft_empty_cache()
+
+
 def compared_backends(device: torch.device) -> list[str]:
     """The renderers part (c) compares with the torch rasteriser on the CPU: on CUDA the same
     rasteriser there (and nvdiffrast when it imports); on the CPU Embree, a renderer of its own
@@ -477,14 +545,17 @@ def table(figures: dict, device: torch.device) -> str:
 
 def copy_comfyui_files(dest: Path) -> list[str]:
     """Copy the ComfyUI source files this check imports (an in-process SD1.5 run: the sampler,
-    ControlNet, TAESD and the pack's guidance adapter) into ``dest``, for the GPU machine that
-    has no ComfyUI (``scripts/gpu_bundle.sh``). Returns their paths relative to ComfyUI."""
+    ControlNet, TAESD and the pack's guidance adapter; the families' networks for part d) into
+    ``dest``, for the GPU machine that has no ComfyUI (``scripts/gpu_bundle.sh``). Returns their paths relative to ComfyUI."""
     import shutil
 
     import sd_test_models
 
     root = os.path.realpath(sd_test_models.comfy_importable())
     import comfy.controlnet  # noqa: F401
+    import comfy.ldm.flux.model  # noqa: F401  (part d: the families' networks)
+    import comfy.ldm.lumina.model  # noqa: F401
+    import comfy.ldm.modules.diffusionmodules.mmdit  # noqa: F401
     import comfy.sample  # noqa: F401
     import comfy.samplers  # noqa: F401
     import comfy.sd  # noqa: F401
@@ -545,6 +616,7 @@ def main(argv: list[str] | None = None) -> int:
         ("a", lambda: part_a(size, device, figures, log)),
         ("b", lambda: part_b(size, args.smoke, device, figures, log)),
         ("c", lambda: part_c(device, size["res"], figures, log)),
+        ("d", lambda: part_d(size, args.smoke, device, figures, log)),
     ):
         if part not in args.parts:
             continue
@@ -578,6 +650,11 @@ def missing(figures: dict, device: torch.device, parts: str = "abc") -> list[str
             want += ["b_relightable.peak_vram_gib", "b_depth.peak_vram_gib"]
     if "c" in parts:
         want += [f"c_agreement.{backend}" for backend in compared_backends(device)]
+    if "d" in parts:
+        import bench_sds_families
+
+        names = [n for n in bench_sds_families.FAMILIES if not (figures.get("smoke") and n == "sd35l")]
+        want += [f"d_{n}.pack_share" for n in names]
     gaps = []
     for name in want:
         key, field = name.split(".")

@@ -74,3 +74,17 @@ def test_phase_timer_refuses_a_phase_that_never_ran():
         with gpu_check.PhaseTimer(torch.device("cpu")):
             x = torch.ones(2, requires_grad=True)
             (x * 2).sum().backward()
+
+
+def test_family_part_runs_every_family_at_stand_in_sizes(tmp_path):
+    """Part (d), one SDS iteration per model family, at the stand-ins' sizes on the CPU."""
+    out = tmp_path / "families.json"
+    run = subprocess.run(
+        [sys.executable, "bench/gpu_check.py", "--smoke", "--device", "cpu", "--parts", "d",
+         "--out", str(out)],
+        cwd=REPO, capture_output=True, text=True, timeout=280, check=False,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+    figures = json.loads(out.read_text())
+    for name in ("sdxl", "sd35m", "flux", "zimage"):
+        assert figures[f"d_{name}"]["diffusion"] > 0 and math.isfinite(figures[f"d_{name}"]["pack_share"])
