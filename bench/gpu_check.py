@@ -546,7 +546,8 @@ def table(figures: dict, device: torch.device) -> str:
 def copy_comfyui_files(dest: Path) -> list[str]:
     """Copy the ComfyUI source files this check imports (an in-process SD1.5 run: the sampler,
     ControlNet, TAESD and the pack's guidance adapter; the families' networks for part d) into
-    ``dest``, for the GPU machine that has no ComfyUI (``scripts/gpu_bundle.sh``). Returns their paths relative to ComfyUI."""
+    ``dest``, for the GPU machine that has no ComfyUI (``scripts/gpu_bundle.sh``). Returns their
+    paths relative to ComfyUI."""
     import shutil
 
     import sd_test_models
