@@ -127,7 +127,9 @@ def main() -> None:
             d.pixel_jitter if args.pixel_jitter is None else args.pixel_jitter,
             args.seed,
             d.lambda_fill if args.fill is None else args.fill,
-            auto_pixel_fraction("cpu") if args.pixel_fraction is None else args.pixel_fraction,
+            auto_pixel_fraction("cpu", args.resolution)
+            if args.pixel_fraction is None
+            else args.pixel_fraction,
             args.specular,
             args.ranges,
         )

@@ -32,13 +32,17 @@ from flashtex.texture.hashgrid import HashGridConfig, HashGridField  # noqa: E40
 from flashtex.texture.procedural import ProceduralField  # noqa: E402
 
 
-def one_run(mesh: RenderMesh, refs: torch.Tensor, resolution: int, iterations: int) -> tuple[float, float]:
-    """(seconds, PSNR of the fit's render against the references in dB)."""
+def one_run(
+    mesh: RenderMesh, refs: torch.Tensor, resolution: int, iterations: int, fraction: float | None = None
+) -> tuple[float, float]:
+    """(seconds, PSNR of the fit's render against the references in dB); ``fraction`` of the pixels
+    a step (default: the CPU's own, ``auto_pixel_fraction``)."""
     cams, light = canonical_cameras(), default_light()
+    if fraction is None:
+        fraction = auto_pixel_fraction(torch.device("cpu"), resolution)
     config = OptimizeConfig(
-        iterations=iterations, resolution=resolution, seed=0, jitter_deg=0.0,
-        pixel_fraction=auto_pixel_fraction(torch.device("cpu")),
-    )  # fmt: skip
+        iterations=iterations, resolution=resolution, seed=0, jitter_deg=0.0, pixel_fraction=fraction
+    )
     start = time.perf_counter()
     result = train_texture(mesh, HashGridField(HashGridConfig(seed=0)), refs, cams, light, config)
     seconds = time.perf_counter() - start
@@ -52,6 +56,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--iterations", type=int, default=40)
     ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--fraction-1024", type=float, help="pixels a step at 1024^2 (default: the CPU's auto)")
     args = ap.parse_args()
     mesh = RenderMesh.from_mesh(ensure_uv(vase_mesh(), "auto", 1024))
     truth = ProceduralField("stripes", frequency=5.0, roughness=0.35, metallic=0.0)
@@ -60,7 +65,8 @@ def main() -> None:
     psnr: dict[int, float] = {}
     for run in range(args.runs):
         for res in (512, 1024):
-            seconds, psnr[res] = one_run(mesh, refs[res], res, args.iterations)
+            fraction = args.fraction_1024 if res == 1024 else None
+            seconds, psnr[res] = one_run(mesh, refs[res], res, args.iterations, fraction)
             times[res].append(seconds)
             print(
                 f"run {run + 1}: 4 x {res}^2, {args.iterations} iterations: {seconds:.1f} s, "

@@ -58,7 +58,7 @@ def run_demo(
     # the cameras move only within the pixel, whose visibility a run rasterises once.
     config = OptimizeConfig(
         iterations=iterations, resolution=resolution, seed=seed, jitter_deg=0.0,
-        pixel_fraction=auto_pixel_fraction(device),
+        pixel_fraction=auto_pixel_fraction(device, resolution),
     )  # fmt: skip
     field = HashGridField(HashGridConfig(seed=seed))
 

@@ -96,7 +96,7 @@ def run_stage2(
     # ComfyUI runs nodes in inference mode; the inputs' tensors are inference tensors, which
     # autograd refuses. Copies made with inference mode off are ordinary tensors.
     with torch.inference_mode(False), torch.enable_grad(), work_device() as device:
-        fraction = settings.pixel_fraction or auto_pixel_fraction(device)
+        fraction = settings.pixel_fraction or auto_pixel_fraction(device, resolution)
         config = OptimizeConfig(
             **{**settings.config, "iterations": iterations, "resolution": resolution, "seed": seed},
             pixel_fraction=fraction,

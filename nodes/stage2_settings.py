@@ -71,8 +71,9 @@ class Stage2SettingsNode(io.ComfyNode):
                     default="auto",
                     optional=True,  # graphs saved before it was added still validate
                     tooltip="Share of the reference views' pixels a step shades, in random tiles (every "
-                    "pixel is fitted over the run). auto: a quarter on the CPU, where a step then costs "
-                    "about a quarter; all on a GPU, where every pixel costs little.",
+                    "pixel is fitted over the run). auto: on the CPU a quarter up to 512^2 (a step then "
+                    "costs about a quarter), less for larger views (1024^2: an eighth); all on a GPU, where "
+                    "every pixel costs little.",
                 ),
                 io.Combo.Input(
                     "specular",

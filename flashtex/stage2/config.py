@@ -76,8 +76,23 @@ class OptimizeConfig:
             raise ValueError(f"pixel_jitter must be in [0, 4] pixels. Got {self.pixel_jitter}")
 
 
-def auto_pixel_fraction(device: torch.device | str) -> float:
-    """The share of the reference views' pixels a step shades on ``device`` by default: a quarter
-    on the CPU, where a step's cost is its pixels (bench/bench_cpu_speed.py); every pixel on a GPU,
-    where they cost little and the full images keep the GPU path as it was measured."""
-    return 0.25 if torch.device(device).type == "cpu" else 1.0
+CPU_QUARTER_UP_TO = 512  # views up to this size shade a quarter of their pixels a step on the CPU
+
+
+def auto_pixel_fraction(device: torch.device | str, resolution: int = CPU_QUARTER_UP_TO) -> float:
+    """The share of the reference views' pixels a step shades on ``device`` by default.
+
+    On the CPU, where a step's cost is its pixels (bench/bench_cpu_speed.py): a quarter up to
+    512^2, and for larger views a share that falls with the side, so the pixels a step shades grow
+    with the side, not the area (1024^2: an eighth, twice 512^2's pixels). Measured at 60
+    iterations (bench/bench_view_size.py): 1.83x the time of 4 x 512^2, the fit within 0.3 dB;
+    a sixteenth (512^2's pixel count) costs 1.35x but fits 3 dB worse. Every pixel on a GPU, where
+    they cost little and the full images keep the GPU path as it was measured.
+
+    Example:
+        >>> auto_pixel_fraction("cpu"), auto_pixel_fraction("cpu", 1024), auto_pixel_fraction("cuda", 1024)
+        (0.25, 0.125, 1.0)
+    """
+    if torch.device(device).type != "cpu":
+        return 1.0
+    return 0.25 * min(1.0, CPU_QUARTER_UP_TO / resolution)
