@@ -208,3 +208,20 @@ def test_inputs_are_not_mutated(g, tiny, ball):
     assert stage1 is None and after.strength == before[1] and after.timestep_percent_range == (0.1, 0.9)
     torch.testing.assert_close(after.cond_hint_original, before[0])
     assert "control" not in positive[0][1]  # apply_controlnet copied the dicts
+
+
+def test_view_prompts_inherit_what_was_set_after_encoding(g):
+    """FluxGuidance (or an SDXL size node) sets options on the prompt's conditioning after FlashTex
+    TextEncode put the view prompts in it: each view's conditioning gets them, its own encoding stays."""
+    gen = torch.Generator().manual_seed(0)
+    views = {n: [[torch.randn(1, 77, 768, generator=gen), {"pooled_output": torch.full((1, 4), i)}]]
+             for i, n in enumerate(("front", "side", "back"))}  # fmt: skip
+    positive = [
+        [torch.randn(1, 77, 768), {g.VIEW_PROMPTS_KEY: views, "guidance": 7.0, "pooled_output": None}]
+    ]
+    got = g.view_conditionings(positive)
+    for i, name in enumerate(("front", "side", "back")):
+        opts = got[name][0][1]
+        assert opts["guidance"] == 7.0 and g.VIEW_PROMPTS_KEY not in opts
+        assert float(opts["pooled_output"][0, 0]) == i  # the view's own encoding, not the prompt's
+    assert "guidance" not in views["front"][0][1]  # the cached conditioning is not changed
