@@ -29,7 +29,6 @@ init, and a tensor a file lacks keeps whatever memory held, NaN included).
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +41,7 @@ from sd_test_models import (
     _shapes,
     _taesd_gain,
     clip_l_state_dict,
+    clip_text_state_dict,
     comfy_importable,
 )
 
@@ -55,16 +55,7 @@ FLUX_VAE_SCALE, FLUX_VAE_SHIFT = 0.3611, 0.1159
 def clip_g_state_dict(seed: int = 1) -> dict[str, torch.Tensor]:
     """Random CLIP ViT-bigG/14 text encoder (694.7M parameters), Hugging Face keys (``text_model.*``,
     ``text_projection.weight``), fp16 (fp32 would need 2.8 GB)."""
-    comfy_importable()
-    import comfy.clip_model
-
-    config = json.loads((COMFY_DIR / "comfy" / "clip_config_bigg.json").read_text())
-    shapes = _shapes(lambda: comfy.clip_model.CLIPTextModel(config, torch.float32, "meta", torch.nn))
-    sd = _random_tensors(shapes, seed, torch.float16)
-    for name, t in sd.items():
-        if name.endswith("embedding.weight"):
-            t.mul_(0.02 * math.sqrt(t.shape[1]))
-    return sd
+    return clip_text_state_dict("clip_config_bigg.json", seed, torch.float16)
 
 
 def _vae_ddconfig(z_channels: int) -> dict:

@@ -618,22 +618,28 @@ def populate_models_dir(
 # CLIP-L text encoder (there is no small CLIP: ComfyUI's SD1.5 tokenizer ships with it, the weights not)
 
 
-def clip_l_state_dict(seed: int = 0) -> dict[str, torch.Tensor]:
-    """A random-weight CLIP ViT-L/14 text encoder (123M params) with the keys of a standalone
-    SD1.5 text-encoder file (``text_model.*``, ``text_projection.weight``), fp32."""
+def clip_text_state_dict(config_file: str, seed: int = 0, dtype: torch.dtype = torch.float32) -> dict:
+    """A random-weight CLIP text encoder of the configuration ComfyUI ships as ``comfy/<config_file>``
+    (Hugging Face keys ``text_model.*``, ``text_projection.weight``), embeddings at std 0.02."""
     comfy_importable()
     import json
 
     import comfy.clip_model
 
-    config = json.loads((COMFY_DIR / "comfy" / "sd1_clip_config.json").read_text())
+    config = json.loads((COMFY_DIR / "comfy" / config_file).read_text())
     shapes = _shapes(lambda: comfy.clip_model.CLIPTextModel(config, torch.float32, "meta", torch.nn))
-    sd = _random_tensors(shapes, seed, torch.float32)
+    sd = _random_tensors(shapes, seed, dtype)
     # Position ids are an index buffer in some layouts; embeddings must not be scaled like weights.
     for name, t in sd.items():
         if name.endswith("embedding.weight"):
             t.mul_(0.02 * math.sqrt(t.shape[1]))
     return sd
+
+
+def clip_l_state_dict(seed: int = 0) -> dict[str, torch.Tensor]:
+    """A random-weight CLIP ViT-L/14 text encoder (123M params) with the keys of a standalone
+    SD1.5 text-encoder file (``text_model.*``, ``text_projection.weight``), fp32."""
+    return clip_text_state_dict("sd1_clip_config.json", seed)
 
 
 def save_random_clip_l(path: str | Path, seed: int = 0) -> Path:

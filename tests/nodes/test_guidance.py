@@ -8,42 +8,16 @@ from __future__ import annotations
 
 import pytest
 import torch
-import trimesh
-from comfy_inproc import guidance_module
 
 from flashtex.light.builtin import studio_environment
 from flashtex.light.prefiltered import EnvironmentLight
-from flashtex.mesh.triangle_mesh import Mesh
 from flashtex.render.cameras import canonical_cameras
 from flashtex.render.condition import render_light_condition
-from flashtex.render.gbuffer import RenderMesh
 from flashtex.stage2.config import OptimizeConfig
 from flashtex.stage2.context import StepContext
 from flashtex.stage2.noise_level import reference_sigma
 from flashtex.stage2.sds import SDSConfig, SDSTerm
 from flashtex.texture.hashgrid import HashGridConfig, HashGridField
-
-
-@pytest.fixture(scope="module")
-def g():
-    return guidance_module()
-
-
-@pytest.fixture(scope="module")
-def tiny():
-    import sd_test_models
-
-    return {
-        "model": sd_test_models.tiny_unet_patcher(),
-        "control_net": sd_test_models.tiny_controlnet(),
-        "vae": sd_test_models.taesd_vae(),
-    }
-
-
-@pytest.fixture(scope="module")
-def ball() -> RenderMesh:
-    m = trimesh.creation.icosphere(subdivisions=2)
-    return RenderMesh.from_mesh(Mesh(m.vertices.astype("float32") * 0.8, m.faces.astype("int64")))
 
 
 def conds(seed: int = 0):
