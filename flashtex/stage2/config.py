@@ -85,7 +85,7 @@ def auto_pixel_fraction(device: torch.device | str, resolution: int = CPU_QUARTE
     On the CPU, where a step's cost is its pixels (bench/bench_cpu_speed.py): a quarter up to
     512^2, and for larger views a share that falls with the side, so the pixels a step shades grow
     with the side, not the area (1024^2: an eighth, twice 512^2's pixels). Measured at 60
-    iterations (bench/bench_view_size.py): 1.83x the time of 4 x 512^2, the fit within 0.3 dB;
+    iterations (bench/bench_view_size.py, median of 3): 1.87x the time of 4 x 512^2, the fit within 0.3 dB;
     a sixteenth (512^2's pixel count) costs 1.35x but fits 3 dB worse. Every pixel on a GPU, where
     they cost little and the full images keep the GPU path as it was measured.
 
