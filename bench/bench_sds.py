@@ -26,6 +26,7 @@ import resource
 import statistics
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
@@ -48,25 +49,68 @@ from flashtex.stage2.sds import SDSConfig, SDSTerm  # noqa: E402
 from flashtex.texture.hashgrid import HashGridField  # noqa: E402
 
 
-class Timed:
-    """Wraps a guidance object and records the seconds spent in each of its methods."""
+def _no_sync() -> None:
+    return None
 
-    def __init__(self, inner) -> None:
+
+class Timed:
+    """Wraps a guidance object and records the seconds spent in each of its methods; ``sync`` waits
+    for the device before each clock read (a CUDA synchronise; nothing on the CPU)."""
+
+    def __init__(self, inner, sync: Callable[[], None] = _no_sync) -> None:
         self.inner = inner
+        self.sync = sync
         self.seconds = {"encode": 0.0, "diffusion": 0.0}
         self.latents = None
 
-    def encode(self, images):
+    def _timed(self, key: str, call, *args):
+        self.sync()
         t = time.perf_counter()
-        self.latents = self.inner.encode(images)
-        self.seconds["encode"] += time.perf_counter() - t
+        out = call(*args)
+        self.sync()
+        self.seconds[key] += time.perf_counter() - t
+        return out
+
+    def encode(self, images):
+        self.latents = self._timed("encode", self.inner.encode, images)
         return self.latents
 
     def residual(self, *args):
-        t = time.perf_counter()
-        out = self.inner.residual(*args)
-        self.seconds["diffusion"] += time.perf_counter() - t
-        return out
+        return self._timed("diffusion", self.inner.residual, *args)
+
+
+def sds_iterations(
+    term: SDSTerm, timed: Timed, field, mesh, resolution: int, steps: int, gen: torch.Generator
+) -> list[dict]:
+    """Time ``steps`` SDS iterations of ``term`` (whose guidance is ``timed``) training ``field`` with
+    Adam, after one warm-up iteration (it loads the models). Per iteration: ``total``, ``diffusion``
+    (the guidance's residual), ``encoder`` (its forward, plus its backward timed alone on a fresh
+    forward of the same batch) and ``pack`` (everything else), in seconds."""
+    opt = torch.optim.Adam(field.parameters(), lr=0.01)
+    config = OptimizeConfig(resolution=resolution, iterations=400)
+    rows = []
+    with torch.enable_grad():
+        for step in range(steps + 1):
+            timed.seconds = {"encode": 0.0, "diffusion": 0.0}
+            timed.sync()
+            t = time.perf_counter()
+            opt.zero_grad(set_to_none=True)
+            term(StepContext(60 + step, field, mesh, config, gen)).backward()
+            opt.step()
+            timed.sync()
+            total = time.perf_counter() - t
+            image = term.last_render.clone().requires_grad_(True)
+            timed.sync()
+            tb = time.perf_counter()
+            timed.inner.encode(image).sum().backward()
+            timed.sync()
+            row = {"total": total, "diffusion": timed.seconds["diffusion"],
+                   "encoder": timed.seconds["encode"] + time.perf_counter() - tb}  # fmt: skip
+            row["pack"] = total - row["diffusion"] - row["encoder"]
+            print(f"step {step}: " + ", ".join(f"{k} {v:.2f} s" for k, v in row.items()), flush=True)
+            if step:
+                rows.append(row)
+    return rows
 
 
 def compare_encoders(g, res: int, reps: int) -> None:
@@ -118,33 +162,8 @@ def main() -> None:
     positive, negative = g.apply_controlnet(positive, negative, control, sheet, 1.0, (0.0, 1.0))
     guidance = Timed(g.ComfyGuidance(model, positive, negative, vae, 50.0, control))
 
-    field = HashGridField()
-    opt = torch.optim.Adam(field.parameters(), lr=0.01)
-    config = OptimizeConfig(resolution=res, iterations=400)
     term = SDSTerm(guidance, light, SDSConfig(canonical_every=0))
-    rows = []
-    for step in range(args.steps + 1):  # the first step loads models and warms caches
-        guidance.seconds = {"encode": 0.0, "diffusion": 0.0}
-        t = time.perf_counter()
-        opt.zero_grad(set_to_none=True)
-        loss = term(StepContext(60 + step, field, mesh, config, gen))
-        loss.backward()
-        opt.step()
-        total = time.perf_counter() - t
-        # The encoder's part of the backward pass, timed alone on a fresh forward of the same batch.
-        image = term.last_render.clone().requires_grad_(True)
-        tb = time.perf_counter()
-        guidance.inner.encode(image).sum().backward()
-        encoder_bwd = time.perf_counter() - tb
-        row = {
-            "total": total,
-            "diffusion": guidance.seconds["diffusion"],
-            "encoder": guidance.seconds["encode"] + encoder_bwd,
-        }
-        row["pack"] = total - row["diffusion"] - row["encoder"]
-        if step:
-            rows.append(row)
-        print(f"step {step}: " + ", ".join(f"{k} {v:.2f} s" for k, v in row.items()), flush=True)
+    rows = sds_iterations(term, guidance, HashGridField(), mesh, res, args.steps, gen)
 
     med = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
     print(f"\nmedians over {len(rows)} SDS iterations, batch 4 at {res}^2, {args.threads} threads:")

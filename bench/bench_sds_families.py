@@ -34,14 +34,12 @@ sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 import comfy_inproc  # noqa: E402
 import family_test_models as fam  # noqa: E402
 import sd_test_models  # noqa: E402
-from bench_sds import Timed  # noqa: E402
+from bench_sds import Timed, sds_iterations  # noqa: E402
 
 from flashtex.light.builtin import studio_environment  # noqa: E402
 from flashtex.light.prefiltered import EnvironmentLight  # noqa: E402
 from flashtex.mesh.vase import vase_mesh  # noqa: E402
 from flashtex.render.gbuffer import RenderMesh  # noqa: E402
-from flashtex.stage2.config import OptimizeConfig  # noqa: E402
-from flashtex.stage2.context import StepContext  # noqa: E402
 from flashtex.stage2.sds import SDSConfig, SDSTerm  # noqa: E402
 from flashtex.texture.hashgrid import HashGridField  # noqa: E402
 
@@ -106,16 +104,17 @@ def parameters(name: str) -> int:
     return sum(p.numel() for p in model.diffusion_model.parameters())
 
 
-def conditioning(name: str, gen: torch.Generator) -> tuple[list, list]:
+def conditioning(name: str, gen: torch.Generator, device: torch.device | None = None) -> tuple[list, list]:
+    """Random (positive, negative) CONDITIONING of the family's shapes, on ``device`` (default CPU)."""
     _, _, (tokens, width), pooled, extra, _, _ = FAMILIES[name]
     out = []
     for _ in range(2):
         opts = dict(extra)
         if pooled is not None:
-            opts["pooled_output"] = torch.randn(1, pooled, generator=gen)
+            opts["pooled_output"] = torch.randn(1, pooled, generator=gen).to(device)
         if name == "zimage":
-            opts["attention_mask"] = torch.ones(1, tokens, dtype=torch.long)
-        out.append([[torch.randn(1, tokens, width, generator=gen), opts]])
+            opts["attention_mask"] = torch.ones(1, tokens, dtype=torch.long, device=device)
+        out.append([[torch.randn(1, tokens, width, generator=gen).to(device), opts]])
     return out[0], out[1]
 
 
@@ -158,27 +157,8 @@ def main() -> None:
     guidance = Timed(g.ComfyGuidance(model, positive, negative, vae, cfg))
     mesh = RenderMesh.from_mesh(vase_mesh())
     light = EnvironmentLight(studio_environment())
-    field = HashGridField()
-    opt = torch.optim.Adam(field.parameters(), lr=0.01)
-    config = OptimizeConfig(resolution=args.resolution, iterations=400)
     term = SDSTerm(guidance, light, SDSConfig(condition_mode=None, batch_size=args.batch, canonical_every=0))
-    rows = []
-    for step in range(args.steps + 1):
-        guidance.seconds = {"encode": 0.0, "diffusion": 0.0}
-        t = time.perf_counter()
-        opt.zero_grad(set_to_none=True)
-        term(StepContext(60 + step, field, mesh, config, gen)).backward()
-        opt.step()
-        total = time.perf_counter() - t
-        image = term.last_render.clone().requires_grad_(True)
-        tb = time.perf_counter()
-        guidance.inner.encode(image).sum().backward()
-        row = {"total": total, "diffusion": guidance.seconds["diffusion"],
-               "encoder": guidance.seconds["encode"] + time.perf_counter() - tb}  # fmt: skip
-        row["pack"] = total - row["diffusion"] - row["encoder"]
-        print(f"step {step}: " + ", ".join(f"{k} {v:.2f} s" for k, v in row.items()), flush=True)
-        if step:
-            rows.append(row)
+    rows = sds_iterations(term, guidance, HashGridField(), mesh, args.resolution, args.steps, gen)
     med = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
     share = statistics.median(r["pack"] / r["total"] for r in rows)
     evals = args.batch * (2 if not math.isclose(cfg, 1.0) else 1)

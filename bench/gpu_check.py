@@ -315,9 +315,9 @@ def sds_split(models, size: dict, device: torch.device, log) -> dict:
     """One SDS iteration: diffusion (UNet + ControlNet with CFG), encoder (forward + backward),
     the pack's own work (everything else), medians over ``sds_steps`` after a warm-up."""
     import sd_test_models
+    from bench_sds import Timed, sds_iterations
     from comfy_inproc import guidance_module
 
-    from flashtex.stage2.context import StepContext
     from flashtex.stage2.sds import SDSTerm
 
     g = guidance_module()
@@ -329,56 +329,12 @@ def sds_split(models, size: dict, device: torch.device, log) -> dict:
     pos, neg = g.apply_controlnet(
         [[context, {}]], [[torch.zeros_like(context), {}]], control, sheet, 1.0, (0, 1)
     )
-    guidance = g.ComfyGuidance(model, pos, neg, vae, 50.0, control)
-    seconds = {"encode": 0.0, "diffusion": 0.0}
-
-    class Timed:
-        def encode(self, images):
-            sync(device)
-            t = time.perf_counter()
-            out = guidance.encode(images)
-            sync(device)
-            seconds["encode"] += time.perf_counter() - t
-            self.batch = images.detach()
-            return out
-
-        def residual(self, *args):
-            sync(device)
-            t = time.perf_counter()
-            out = guidance.residual(*args)
-            sync(device)
-            seconds["diffusion"] += time.perf_counter() - t
-            return out
-
-    timed = Timed()
+    timed = Timed(g.ComfyGuidance(model, pos, neg, vae, 50.0, control), lambda: sync(device))
     mesh = RenderMesh.from_mesh(ensure_uv(vase_mesh(), "auto", 1024), device)
     light = EnvironmentLight(studio_environment()).to(device)
     term = SDSTerm(timed, light, SDSConfig(batch_size=4), canonical=canonical_cameras())
     field = HashGridField(size["grid"]).to(device)
-    opt = torch.optim.Adam(field.parameters(), lr=0.01)
-    gen = torch.Generator().manual_seed(0)
-    rows = []
-    with torch.enable_grad():
-        for step in range(size["sds_steps"] + 1):
-            seconds.update(encode=0.0, diffusion=0.0)
-            sync(device)
-            t = time.perf_counter()
-            ctx = StepContext(60 + step, field, mesh, OptimizeConfig(resolution=res, iterations=400), gen)
-            opt.zero_grad(set_to_none=True)
-            term(ctx).backward()
-            opt.step()
-            sync(device)
-            total = time.perf_counter() - t
-            # The encoder's share of the backward, timed alone on the same batch.
-            images = timed.batch.clone().requires_grad_(True)
-            sync(device)
-            t = time.perf_counter()
-            guidance.encode(images).sum().backward()
-            sync(device)
-            encoder = seconds["encode"] + time.perf_counter() - t
-            rows.append({"total": total, "diffusion": seconds["diffusion"], "encoder": encoder,
-                         "pack": total - seconds["diffusion"] - encoder})  # fmt: skip
-    rows = rows[1:]  # the first loads the models
+    rows = sds_iterations(term, timed, field, mesh, res, size["sds_steps"], torch.Generator().manual_seed(0))
     out = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
     out["pack_share"] = out["pack"] / out["total"]
     log(f"    SDS iteration: {out}")
@@ -401,12 +357,12 @@ def part_d(size: dict, smoke: bool, device: torch.device, figures: dict, log) ->
     import bench_sds_families as fams
     import family_test_models
     import sd_test_models
+    from bench_sds import Timed, sds_iterations
 
     sd_test_models.comfy_importable()
     import comfy.model_management
     import comfy.sd
 
-    from flashtex.stage2.context import StepContext
     from flashtex.stage2.sds import SDSTerm
 
     g = __import__("comfy_inproc").guidance_module()
@@ -421,36 +377,18 @@ def part_d(size: dict, smoke: bool, device: torch.device, figures: dict, log) ->
         model = fams.build(name, dtype, device, smoke=smoke)
         *_, cfg, channels = fams.FAMILIES[name]
         vae = comfy.sd.VAE(sd=family_test_models.taesd_family_state_dict(channels))
-        positive, negative = fams.conditioning(name, torch.Generator().manual_seed(0))
-        positive = [[c.to(device), {k: v.to(device) if torch.is_tensor(v) else v for k, v in o.items()}]
-                    for c, o in positive]  # fmt: skip
-        negative = [[c.to(device), {k: v.to(device) if torch.is_tensor(v) else v for k, v in o.items()}]
-                    for c, o in negative]  # fmt: skip
-        timed = fams.Timed(g.ComfyGuidance(model, positive, negative, vae, cfg))
+        positive, negative = fams.conditioning(name, torch.Generator().manual_seed(0), device)
+        timed = Timed(g.ComfyGuidance(model, positive, negative, vae, cfg), lambda: sync(device))
         log(f"(d) {name}: built in {time.perf_counter() - t:.0f} s")
         term = SDSTerm(timed, light, SDSConfig(condition_mode=None, batch_size=4, canonical_every=0))
         field = HashGridField(size["grid"]).to(device)
-        opt = torch.optim.Adam(field.parameters(), lr=0.01)
-        gen = torch.Generator().manual_seed(0)
         if device.type == "cuda":
             torch.cuda.reset_peak_memory_stats(device)
-        rows = []
-        with torch.enable_grad():
-            for step in range(size["sds_steps"] + 1):
-                timed.seconds = {"encode": 0.0, "diffusion": 0.0}
-                sync(device)
-                t = time.perf_counter()
-                ctx = StepContext(60 + step, field, mesh, OptimizeConfig(resolution=res, iterations=400), gen)
-                opt.zero_grad(set_to_none=True)
-                term(ctx).backward()
-                opt.step()
-                sync(device)
-                total = time.perf_counter() - t
-                rows.append({"total": total, "diffusion": timed.seconds["diffusion"],
-                             "encoder": timed.seconds["encode"]})  # fmt: skip
-        rows = rows[1:]
+        rows = sds_iterations(
+            term, timed, field, mesh, res, size["sds_steps"], torch.Generator().manual_seed(0)
+        )
         out = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
-        out["pack_share"] = (out["total"] - out["diffusion"] - out["encoder"]) / out["total"]
+        out["pack_share"] = out["pack"] / out["total"]
         if device.type == "cuda":
             out["peak_vram_gib"] = torch.cuda.max_memory_allocated(device) / 2**30
         figures[f"d_{name}"] = out

@@ -76,7 +76,7 @@ def models_note(*keys: str) -> str:
             names += f" (download {' + '.join(f'`{f}`' for f in m.files)} and rename)"
         if m.note:
             names += f"; {m.note}"
-        rows.append(f"| {names} | `{m.folder}` | `{m.repo}` | {m.size or '-'} |")
+        rows.append(f"| {names} | `{m.folder}` | `{m.repo}` | {m.size_text()} |")
     return MODELS_NOTE.format(rows="\n".join(rows))
 
 
@@ -488,8 +488,7 @@ FAMILY_MODELS = {
 def family_note(name: str) -> str:
     family, what, sds = FAMILY_TEXT[name]
     keys = FAMILY_MODELS[name]
-    total = sum(float(MODEL_FILES[FILES[k]].size.split()[0]) * (1e-3 if "MB" in MODEL_FILES[FILES[k]].size else 1)
-                for k in keys if MODEL_FILES[FILES[k]].size)  # fmt: skip
+    total = sum(MODEL_FILES[FILES[k]].size_gb for k in keys)
     return FAMILY_NOTE.format(
         family=family, what=what, mesh=MESH_NOTE, result=RESULT_NOTE.format(prefix="flashtex/texture"),
         settings=SETTINGS_NOTE, models=models_note(*keys), missing=MISSING_NOTE, total=f"about {total:.0f} GB",

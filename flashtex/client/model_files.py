@@ -25,7 +25,13 @@ class ModelFile:
     folder: str  # ComfyUI/models/<folder>
     save_as: tuple[str, ...] = ()  # names to give the downloads there (default: their own)
     note: str = ""
-    size: str = ""  # download size as the publisher lists it, approximate
+    size_gb: float = 0.0  # download size as the publisher lists it, approximate; 0: not given
+
+    def size_text(self) -> str:
+        """The size for people: "6.9 GB", "10 MB", or "-" when not given."""
+        if not self.size_gb:
+            return "-"
+        return f"{self.size_gb * 1000:.0f} MB" if self.size_gb < 0.1 else f"{self.size_gb:g} GB"
 
     def urls(self) -> list[str]:
         return [f"https://huggingface.co/{self.repo}/resolve/main/{f}" for f in self.files]
@@ -69,7 +75,7 @@ MODEL_FILES: dict[str, ModelFile] = {
         "checkpoints",
         (),
         "",
-        "6.9 GB",
+        6.9,
     ),
     "control-lora-depth-rank128.safetensors": ModelFile(
         "Control-LoRA depth (SDXL)",
@@ -78,7 +84,7 @@ MODEL_FILES: dict[str, ModelFile] = {
         "controlnet",
         ("control-lora-depth-rank128.safetensors",),
         "",
-        "0.4 GB",
+        0.4,
     ),
     "taesdxl": ModelFile(
         "TAESDXL (tiny SDXL autoencoder)",
@@ -87,7 +93,7 @@ MODEL_FILES: dict[str, ModelFile] = {
         "vae_approx",
         (),
         "VAELoader lists 'taesdxl' once both files are in models/vae_approx",
-        "10 MB",
+        0.01,
     ),
     "sd3.5_large_fp8_scaled.safetensors": ModelFile(
         "Stable Diffusion 3.5 Large, fp8, with its text encoders",
@@ -96,7 +102,7 @@ MODEL_FILES: dict[str, ModelFile] = {
         "checkpoints",
         (),
         "",
-        "15 GB",
+        15,
     ),
     "sd3.5_large_controlnet_depth.safetensors": ModelFile(
         "SD3.5 Large depth ControlNet",
@@ -105,7 +111,7 @@ MODEL_FILES: dict[str, ModelFile] = {
         "controlnet",
         (),
         "",
-        "8.6 GB",
+        8.6,
     ),
     "taesd3": ModelFile(
         "TAESD3 (tiny SD3 autoencoder)",
@@ -114,7 +120,7 @@ MODEL_FILES: dict[str, ModelFile] = {
         "vae_approx",
         (),
         "VAELoader lists 'taesd3' once both files are in models/vae_approx",
-        "10 MB",
+        0.01,
     ),
     "flux1-dev.safetensors": ModelFile(
         "FLUX.1 [dev]",
@@ -123,7 +129,7 @@ MODEL_FILES: dict[str, ModelFile] = {
         "diffusion_models",
         (),
         "",
-        "24 GB",
+        24,
     ),
     "clip_l.safetensors": ModelFile(
         "CLIP-L text encoder",
@@ -132,7 +138,7 @@ MODEL_FILES: dict[str, ModelFile] = {
         "text_encoders",
         (),
         "",
-        "0.25 GB",
+        0.25,
     ),
     "t5xxl_fp8_e4m3fn_scaled.safetensors": ModelFile(
         "T5-XXL text encoder, fp8",
@@ -141,7 +147,7 @@ MODEL_FILES: dict[str, ModelFile] = {
         "text_encoders",
         (),
         "",
-        "5.2 GB",
+        5.2,
     ),
     "ae.safetensors": ModelFile(
         "FLUX.1 autoencoder (also Z-Image's)",
@@ -150,7 +156,7 @@ MODEL_FILES: dict[str, ModelFile] = {
         "vae",
         (),
         "",
-        "0.34 GB",
+        0.34,
     ),
     "flux-depth-controlnet-v3.safetensors": ModelFile(
         "XLabs FLUX.1 depth ControlNet v3",
@@ -159,7 +165,7 @@ MODEL_FILES: dict[str, ModelFile] = {
         "controlnet",
         (),
         "",
-        "1.5 GB",
+        1.5,
     ),
     "taef1": ModelFile(
         "TAEF1 (tiny FLUX.1 autoencoder)",
@@ -168,7 +174,7 @@ MODEL_FILES: dict[str, ModelFile] = {
         "vae_approx",
         (),
         "VAELoader lists 'taef1' once both files are in models/vae_approx",
-        "10 MB",
+        0.01,
     ),
     "z_image_turbo_bf16.safetensors": ModelFile(
         "Z-Image Turbo",
@@ -177,7 +183,7 @@ MODEL_FILES: dict[str, ModelFile] = {
         "diffusion_models",
         ("z_image_turbo_bf16.safetensors",),
         "",
-        "12.3 GB",
+        12.3,
     ),
     "qwen_3_4b.safetensors": ModelFile(
         "Qwen3-4B text encoder (Z-Image)",
@@ -186,7 +192,7 @@ MODEL_FILES: dict[str, ModelFile] = {
         "text_encoders",
         ("qwen_3_4b.safetensors",),
         "",
-        "8 GB",
+        8,
     ),
 }
 
