@@ -4,6 +4,7 @@ from .bake_uv import BakeUV
 from .batch_cleanup import register as register_routes
 from .environment import EnvironmentLightNode
 from .export_glb import ExportGLB
+from .export_views import ExportViews
 from .grid import GridCombine, GridSplit
 from .hashgrid_texture import HashGridTexture
 from .light_condition import RenderLightCondition
@@ -11,6 +12,7 @@ from .light_controlnet import LightControlNetApply
 from .load_mesh import LoadMesh
 from .mesh_material import MeshMaterial
 from .procedural_texture import ProceduralTexture
+from .reference_views import LoadReferenceViews
 from .render_views import RenderViews
 from .sds_guidance import SDSGuidance
 from .sds_optimize import SDSOptimize
@@ -25,6 +27,8 @@ NODES = [
     MeshMaterial,
     EnvironmentLightNode,
     Views,
+    ExportViews,
+    LoadReferenceViews,
     RenderLightCondition,
     LightControlNetApply,
     GridSplit,

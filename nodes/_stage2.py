@@ -87,6 +87,7 @@ def run_stage2(
     guidance: SDSGuidanceRecipe | None = None,
     settings: Stage2Settings | None = None,
     node: str = "FlashTex SDSOptimize",
+    reference_masks: torch.Tensor | None = None,
 ) -> tuple[torch.nn.Module, object]:
     """Train a copy of ``texture`` on the mesh; returns it (on ComfyUI's intermediate device) and
     the mesh with the UVs its bump was trained on. Call inside the node's error wording."""
@@ -128,5 +129,6 @@ def run_stage2(
             sds=None if guidance is None else guidance.sds,
             device=device,
             on_step=progress(iterations),
+            masks=None if reference_masks is None else reference_masks.clone(),
         )
         return result.field.to(keep_device()), uv_mesh

@@ -30,7 +30,16 @@ class SDSOptimize(io.ComfyNode):
                 TEXTURE.Input(
                     "texture", tooltip="From HashGridTexture (a copy is trained; it is unchanged)."
                 ),
-                io.Image.Input("reference_views", tooltip="One image per view (GridSplit a 2x2 sheet)."),
+                io.Image.Input(
+                    "reference_views",
+                    tooltip="One image per view (LoadReferenceViews; GridSplit a sheet).",
+                ),
+                io.Mask.Input(
+                    "reference_masks",
+                    optional=True,
+                    tooltip="1 where a view shows the object (LoadReferenceViews' masks); none: every pixel "
+                    "the mesh covers counts.",
+                ),
                 VIEWS.Input("views", optional=True, tooltip="The views' cameras (default: FlashTex's 4)."),
                 LIGHT.Input("light", optional=True, tooltip="The views' light (default: built-in studio)."),
                 SDS_GUIDANCE.Input("guidance", optional=True, tooltip="From SDSGuidance; none: views only."),

@@ -259,10 +259,10 @@ The relightable graph on another SD1.5 fine-tune: any SD1.5 checkpoint works in 
 
 REFERENCE_NOTE = """## FlashTex: texture from your own reference images
 
-No diffusion model: stage 2 fits the texture to four views you bring (renders or photos at the cameras below; generated or painted views work too, with Stage2Settings' `jitter_deg` at 1). It opens on a sample: *Sample reference views* renders a striped material on the built-in vase, and the graph recovers it.
+No diffusion model: stage 2 fits the texture to views you bring: renders, photos or paint-overs, made at cameras the graph knows. It opens on a sample: *Sample reference views* renders a striped material on the built-in vase, and the graph recovers it.
 
 1. {mesh}
-2. **Your views:** load one 2x2 sheet in *Your reference sheet (2x2)* and connect its GridSplit's `views` to SDSOptimize's `reference_views` (in place of the sample). Tiles in the order front (azimuth 0), back (180), left raised (-75, elevation 15), right raised (75, elevation 15), camera distance 5, fov 30 deg, the object centred as FlashTex normalises it (RenderLightCondition shows the framing). Other cameras: set them in **FlashTex Views**.
+2. **Your views**, in five steps: (a) export the cameras: `python -m flashtex views MESH -o kit/` (or a **FlashTex ExportViews** node) writes `rig.glb` (the mesh and one camera per view, for Blender or three.js), `cameras.json`, the condition images and `template_sheet.png`; (b) render or paint the views through those cameras, square, on a transparent background, and tile them row by row into one sheet (the template's layout: front, back, left raised, right raised); (c) upload the sheet in *Your reference views* (**FlashTex LoadReferenceViews**, `sheet`); its alpha says which pixels count; (d) queue; (e) the GLB is in Preview3D. `built-in: vase views` is such a sheet of the vase. Views made at other cameras (your own Blender cameras, any number, fov or distance): put their rig (a glTF with cameras, or `cameras.json`) in the input folder and pick it as LoadReferenceViews' `rig`, with rows x cols to match.
 3. Queue: SDSOptimize (reconstruction + smoothness), BakeUV and ExportGLB.
 
 {result}
@@ -578,8 +578,11 @@ WORKFLOWS = {
                 {"mesh": ["1", 0], "texture": ["2", 0], "views": ["3", 0], "light": ["4", 0]},
                 "Sample reference views",
             ),
-            "6": ("LoadImage", {"image": "reference_sheet.png"}, "Your reference sheet (2x2)"),
-            "7": ("FlashTexGridSplit", {"image": ["6", 0]}, "Your views (connect to reference_views)"),
+            "6": (
+                "FlashTexLoadReferenceViews",
+                {"mesh": ["1", 0], "sample_views": ["5", 0], "views": ["3", 0]},
+                "Your reference views",
+            ),
             "8": ("FlashTexHashGridTexture", {}, None),
             "9": (
                 "FlashTexStage2Settings",
@@ -591,8 +594,9 @@ WORKFLOWS = {
                 {
                     "mesh": ["1", 0],
                     "texture": ["8", 0],
-                    "reference_views": ["5", 0],
-                    "views": ["3", 0],
+                    "reference_views": ["6", 0],
+                    "reference_masks": ["6", 1],
+                    "views": ["6", 2],
                     "light": ["4", 0],
                     "settings": ["9", 0],
                 },

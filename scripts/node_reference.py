@@ -23,6 +23,8 @@ ORDER = (
     "FlashTexMeshMaterial",
     "FlashTexEnvironmentLight",
     "FlashTexViews",
+    "FlashTexExportViews",
+    "FlashTexLoadReferenceViews",
     "FlashTexRenderLightCondition",
     "FlashTexLightControlNetApply",
     "FlashTexGridSplit",

@@ -20,6 +20,8 @@ PACK_NODES = (
     "FlashTexLoadMesh",
     "FlashTexEnvironmentLight",
     "FlashTexViews",
+    "FlashTexExportViews",
+    "FlashTexLoadReferenceViews",
     "FlashTexRenderLightCondition",
     "FlashTexGridSplit",
     "FlashTexGridCombine",

@@ -69,15 +69,19 @@ class Batch:
         seen: dict[str, int] = {}
         for job in jobs:
             try:
-                patch_workflow(self.graph, "mesh.glb", job.prompt, job.seed, job.negative, "0" * 16)
+                placeholders = {column: path.name for column, path in job.files}
+                patch_workflow(
+                    self.graph, "mesh.glb", job.prompt, job.seed, job.negative, "0" * 16, placeholders
+                )
                 digest = file_digest(job.mesh, whole=True)
+                file_digests = tuple((column, file_digest(path, whole=True)) for column, path in job.files)
             except WorkflowError as exc:
                 bad.append(_bad(job, f"the workflow cannot take this job: {exc}"))
                 continue
             except OSError as exc:
-                bad.append(_bad(job, f"mesh {job.mesh_text!r} cannot be read: {exc.strerror or exc}"))
+                bad.append(_bad(job, f"a file of the job cannot be read: {exc.strerror or exc}"))
                 continue
-            jid = job_id(digest, job.prompt, job.seed, job.negative, wf, job.cells)
+            jid = job_id(digest, job.prompt, job.seed, job.negative, wf, job.cells, file_digests)
             if jid in seen:
                 log(f"line {job.line} repeats line {seen[jid]} (the same job): done once")
                 continue

@@ -18,8 +18,11 @@ https:// server gets wss:// progress, its certificate checked against the system
 
 QUEUE_EPILOG = (
     f"""\
-JOBS is a CSV file with the header mesh[,prompt][,seed][,negative][,Node.input...], or a JSON
-list of objects with those keys; mesh paths are relative to the jobs file's folder. No or an
+JOBS is a CSV file with the header mesh[,prompt][,seed][,negative][,reference][,cameras]
+[,environment][,Node.input...], or a JSON list of objects with those keys; file paths are relative
+to the jobs file's folder. reference is a sheet of the mesh's views (PNG, alpha = mask) for
+LoadReferenceViews, cameras the rig they were made at (cameras.json or a glTF with cameras), and
+environment an .hdr/.exr for EnvironmentLight; each is uploaded with its job. No or an
 empty prompt or negative keeps the workflow's own text; no seed keeps its seeds. A column named
 Node.input sets that widget for the row: the node by id, title or class (FlashTex prefix
 optional), e.g. LoadMesh.up_axis or SDSOptimize.iterations; every cell is checked against the
@@ -27,7 +30,7 @@ server's /object_info before anything is queued, and an empty cell keeps the wor
 A row that cannot run (missing or unreadable mesh, bad seed, a bad setting) is reported in the
 summary and the manifest, and the other rows still run.
 
-Each job's mesh is uploaded to the server's input/3d, a copy of the workflow is patched (LoadMesh
+Each job's mesh (and files) is uploaded to the server's input/3d, a copy of the workflow is patched (LoadMesh
 mesh_file; nodes titled "Positive prompt"/"Negative prompt"; KSampler/SDSOptimize/HashGridTexture
 seeds; ExportGLB filename_prefix flashtex/batch/<job id>) and queued on the server with the
 shortest queue. The GLBs land in OUT as <mesh>_<id>.glb (--name sets the pattern);
@@ -115,6 +118,15 @@ def add_texture(sub) -> None:
         metavar="NODE.INPUT=VALUE",
         help="set a widget of the workflow, e.g. LoadMesh.up_axis=+Z or SDSOptimize.iterations=200",
     )
+    tex.add_argument(
+        "--reference",
+        metavar="SHEET",
+        help="a sheet of your views (PNG, alpha = mask), into LoadReferenceViews",
+    )
+    tex.add_argument(
+        "--cameras", metavar="RIG", help="the rig the views were made at (cameras.json or a glTF)"
+    )
+    tex.add_argument("--environment", metavar="HDRI", help="an .hdr/.exr light, into EnvironmentLight")
     add_access(tex)
     tex.set_defaults(run=texture)
 
@@ -187,6 +199,7 @@ def texture(args: argparse.Namespace) -> int:
             timeout=args.timeout,
             access=access_of(args),
             settings=args.settings,
+            files={"reference": args.reference, "cameras": args.cameras, "environment": args.environment},
         )
     except ServerUnreachable:
         raise

@@ -14,7 +14,12 @@ from typing import Any
 from ..mesh.header import MESH_EXTENSIONS
 from .settings import Setting, split_key
 
-JOB_COLUMNS = ("mesh", "prompt", "seed", "negative")
+FILE_COLUMNS = {
+    "reference": (".png", ".jpg", ".jpeg", ".webp"),  # a sheet of views, cut as the workflow says
+    "cameras": (".json", ".glb", ".gltf"),  # the rig the views were made at
+    "environment": (".hdr", ".exr"),  # a lat-long environment light
+}
+JOB_COLUMNS = ("mesh", "prompt", "seed", "negative", *FILE_COLUMNS)
 MAX_SEED = 2**31 - 1  # the largest seed every target takes (the pack's nodes stop at 2^31 - 1)
 
 
@@ -41,6 +46,7 @@ class Job:
     mesh_text: str = ""  # the mesh path as the jobs file wrote it
     cells: tuple[tuple[str, Any], ...] = ()  # ("Node.input", value) columns, as the file gives them
     settings: tuple[Setting, ...] = ()  # the cells checked against a server (Batch.check_settings)
+    files: tuple[tuple[str, Path], ...] = ()  # (column, resolved path) of reference, cameras, environment
 
     @property
     def label(self) -> str:
@@ -62,8 +68,13 @@ class BadRow:
 
 
 def read_jobs(path: str | os.PathLike) -> tuple[list[Job], list[BadRow]]:
-    """Read a jobs file: CSV with header ``mesh[,prompt][,seed][,negative][,Node.input...]``, or a
-    JSON list of objects with those keys. Mesh paths are relative to the jobs file's folder.
+    """Read a jobs file: CSV with header ``mesh[,prompt][,seed][,negative][,reference][,cameras]
+    [,environment][,Node.input...]``, or a JSON list of objects with those keys. File paths are
+    relative to the jobs file's folder.
+
+    ``reference`` is a sheet of the mesh's views (PNG/JPEG/WebP, alpha the mask), ``cameras`` the
+    rig they were made at (cameras.json, or a glTF with cameras), ``environment`` an .hdr/.exr
+    light; each is uploaded with the job and wired into the workflow (:func:`patch_workflow`).
 
     No or an empty ``prompt`` keeps the workflow's own prompt text (a workflow without one needs
     none); an empty ``negative`` keeps its negative prompt; no ``seed`` keeps its seeds. A column
@@ -137,7 +148,7 @@ def _csv_rows(text: str, path: Path) -> list[tuple[int, dict]]:
                 if unknown or missing or len(set(header)) != len(header):
                     raise JobsFileError(
                         f"{path.name} line {reader.line_num}: the header must be "
-                        "mesh[,prompt][,seed][,negative][,Node.input...]"
+                        "mesh[,prompt][,seed][,negative][,reference][,cameras][,environment][,Node.input...]"
                         + (f"; unknown column(s) {', '.join(unknown)}" if unknown else "")
                         + (f"; missing {', '.join(missing)}" if missing else "")
                     )
@@ -194,7 +205,7 @@ def _job_from_row(row: dict, line: int, base: Path) -> Job:
     for key, value in cells:
         if value is not None and not isinstance(value, (str, int, float, bool)):
             problems.append(f"{key} must be text, a number or true/false, not {type(value).__name__}")
-    for key in ("mesh", "prompt", "negative"):
+    for key in ("mesh", "prompt", "negative", *FILE_COLUMNS):
         if row.get(key) is not None and not isinstance(row[key], str):
             problems.append(f"{key} must be text, not {type(row[key]).__name__}")
     mesh_text = row.get("mesh") if isinstance(row.get("mesh"), str) else ""
@@ -211,6 +222,21 @@ def _job_from_row(row: dict, line: int, base: Path) -> Job:
             problems.append(f"mesh {mesh_text!r} not found (looked for {mesh})")
         elif not os.access(mesh, os.R_OK):
             problems.append(f"mesh {mesh_text!r} cannot be read (permissions of {mesh})")
+    files = []
+    for column, suffixes in FILE_COLUMNS.items():
+        text = row.get(column).strip() if isinstance(row.get(column), str) else ""
+        if not text:
+            continue
+        path = Path(os.path.expanduser(text))
+        path = (path if path.is_absolute() else base / path).resolve()
+        if not text.lower().endswith(suffixes):
+            problems.append(f"{column} {text!r} is not a {'/'.join(e[1:] for e in suffixes)} file")
+        elif not path.is_file():
+            problems.append(f"{column} {text!r} not found (looked for {path})")
+        elif not os.access(path, os.R_OK):
+            problems.append(f"{column} {text!r} cannot be read (permissions of {path})")
+        else:
+            files.append((column, path))
     seed = row.get("seed")
     if isinstance(seed, str):
         seed = seed.strip() or None
@@ -229,4 +255,4 @@ def _job_from_row(row: dict, line: int, base: Path) -> Job:
         raise ValueError("; ".join(problems))
     prompt = row.get("prompt") or ""
     negative = row.get("negative") or ""
-    return Job(mesh, prompt.strip(), seed, negative.strip(), line, mesh_text, cells)
+    return Job(mesh, prompt.strip(), seed, negative.strip(), line, mesh_text, cells, files=tuple(files))

@@ -25,7 +25,7 @@ from .model_files import check_workflow, format_problems
 from .names import DEFAULT_NAME
 from .report import Log, stderr_line
 from .single_job import Uploads, run_job
-from .workflow import LOAD_MESH
+from .workflow import UPLOADED_INPUTS
 
 # How long to wait for a server that stopped answering (a restart loads models and custom nodes).
 SERVER_GRACE_S = 300.0
@@ -62,7 +62,7 @@ def open_servers(urls: list[str], graph: dict, log, access: ServerAccess | None 
             pool.append(server)
             continue
         server.info = info
-        problems = check_workflow(graph, info, skip={(LOAD_MESH, "mesh_file")})
+        problems = check_workflow(graph, info, skip=set(UPLOADED_INPUTS))
         if problems:
             server.unusable = format_problems(problems, server.url, server.client.folder_paths())
             log(f"server {server.url} gets no jobs:\n{server.unusable}")

@@ -28,16 +28,20 @@ def job_id(
     negative: str,
     workflow: dict | str,
     cells: tuple = (),
+    files: tuple = (),
 ) -> str:
     """A job's stable id (16 hex digits) from the mesh file's content digest, the prompt, seed,
     negative prompt, the workflow's content and the row's ``Node.input`` cells (none: the id
-    jobs had before settings existed): the same job gets the same id on every run."""
+    jobs had before settings existed) and the content digests of its other files (``(column,
+    digest)`` pairs: another sheet is another job): the same job gets the same id on every run."""
     wf = workflow if isinstance(workflow, str) else workflow_digest(workflow)
     parts = [mesh_digest, prompt, seed, negative, wf]
     if cells:
         parts.append(
             sorted([str(k), str(v).strip()] for k, v in cells if str(v if v is not None else "").strip())
         )
+    if files:
+        parts.append(sorted([str(k), str(d)] for k, d in files))
     key = json.dumps(parts, separators=(",", ":"))
     return hashlib.sha256(key.encode()).hexdigest()[:16]
 

@@ -40,7 +40,7 @@ from .report import Log, stderr_line
 from .server import PACK_ROOT, ComfyProcess
 from .single_job import JobResult, is_permanent, run_job
 from .sizing import workers_for_memory, workflow_peak_bytes
-from .workflow import LOAD_MESH
+from .workflow import UPLOADED_INPUTS
 
 INSTALL_HINT = (
     "--ray needs Ray on this machine and every node: python -m pip install 'ray>=2.40' (ComfyUI's Python)"
@@ -105,7 +105,7 @@ class ComfyWorker:
 
     def check(self, graph: dict) -> str:
         """What this server lacks for the workflow (node classes, model files), "" when nothing."""
-        problems = check_workflow(graph, self.client.object_info(), skip={(LOAD_MESH, "mesh_file")})
+        problems = check_workflow(graph, self.client.object_info(), skip=set(UPLOADED_INPUTS))
         return format_problems(problems, self.client.url, self.client.folder_paths()) if problems else ""
 
     def object_info(self) -> dict:
@@ -115,7 +115,8 @@ class ComfyWorker:
     def run(
         self, graph: dict, job: dict, mesh: bytes, jid: str, digest: str, timeout: float, out: str | None
     ) -> dict:
-        """Run one job; ``job`` has the :class:`~flashtex.client.jobs.Job` fields (mesh: its name).
+        """Run one job; ``job`` has the :class:`~flashtex.client.jobs.Job` fields (mesh: its name;
+        files: ``(column, name, bytes)`` of its reference, cameras and environment).
 
         Returns ``{"prompt_id", "files": [(name, bytes or None)], "error", "worker"}``: GLB
         bytes, or None for files written into ``out`` (a folder every node mounts). A failure a
@@ -126,7 +127,15 @@ class ComfyWorker:
             mesh_path = Path(tmp) / Path(job["mesh"]).name
             mesh_path.write_bytes(mesh)
             local = Job(mesh_path, job["prompt"], job["seed"], job["negative"], job["line"], job["mesh"])
-            local = replace(local, settings=tuple(tuple(s) for s in job.get("settings", ())))
+            files = []
+            for k, (column, name, data) in enumerate(job.get("files", ())):
+                (Path(tmp) / str(k)).mkdir()
+                path = Path(tmp) / str(k) / Path(name).name
+                path.write_bytes(data)
+                files.append((column, path))
+            local = replace(
+                local, settings=tuple(tuple(s) for s in job.get("settings", ())), files=tuple(files)
+            )
             folder = Path(out) if out else Path(tmp) / "out"
 
             def dest(node_files):
@@ -335,9 +344,14 @@ def _dispatch_until_done(ray, batch: Batch, actors: list, timeout: float, shared
             batch.started(task, f"ray worker {k}")
             try:
                 mesh = job.mesh.read_bytes()
+                # The job's other files travel with it, as the mesh does.
+                fields["files"] = [(column, path.name, path.read_bytes()) for column, path in job.files]
             except OSError as exc:  # moved or removed since the batch began
                 batch.failed(
-                    task, None, f"mesh {job.mesh} cannot be read: {exc.strerror or exc}", retry=False
+                    task,
+                    None,
+                    f"{exc.filename or job.mesh} cannot be read: {exc.strerror or exc}",
+                    retry=False,
                 )
                 free.append(k)
                 continue

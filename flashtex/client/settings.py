@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from .model_files import combo_options
+from .workflow import UPLOADED_INPUTS
 
 Setting = tuple[str, str, Any]  # (node id, input name, value)
 _TRUE, _FALSE = ("true", "yes", "1", "on"), ("false", "no", "0", "off")
@@ -128,6 +129,14 @@ def resolve_settings(
             where = f"column {column!r} (node {nid} {node.get('class_type')})"
             if spec is None:
                 errors.append(f"{where}: the node has no input {name!r}")
+                break
+            column = UPLOADED_INPUTS.get((node.get("class_type"), name))
+            if column is not None:
+                option = "the mesh argument" if column == "mesh" else f"--{column}"
+                errors.append(
+                    f"{where}: {name!r} takes a file the job uploads; give it in the {column!r} column "
+                    f"(texture: {option}), not as a setting"
+                )
                 break
             if isinstance(node.get("inputs", {}).get(name), list):
                 errors.append(f"{where}: {name!r} is connected to another node in the workflow")

@@ -84,7 +84,8 @@ def run_job(
     on_left: Callable[[str], None] | None = None,
     uploads: Uploads | None = None,
 ) -> JobResult:
-    """Upload the job's mesh, queue the patched workflow, wait, and download every ExportGLB's GLB
+    """Upload the job's mesh (and its reference, cameras and environment files), queue the patched
+    workflow, wait, and download every ExportGLB's GLB
     to the paths ``dest(node_files)`` returns.
 
     ``digest`` is the mesh file's SHA-256 when the caller has it already. ``earlier_prompt`` is
@@ -119,11 +120,16 @@ def run_job(
                 on_left(entry)
 
         if prompt_id is None:
+            uploads = uploads or Uploads()
             digest = digest or file_digest(job.mesh, whole=True)
-            name = (uploads or Uploads()).upload(client, job.mesh, upload_name(job.mesh, digest))
+            name = uploads.upload(client, job.mesh, upload_name(job.mesh, digest))
             leave(f"input:{name}")
+            files = {}
+            for column, path in job.files:
+                files[column] = uploads.upload(client, path, upload_name(path, file_digest(path, whole=True)))
+                leave(f"input:{files[column]}")
             patched = apply_settings(
-                patch_workflow(graph, name, job.prompt, job.seed, job.negative, jid), job.settings
+                patch_workflow(graph, name, job.prompt, job.seed, job.negative, jid, files), job.settings
             )
             prompt_id = client.queue(patched, client_id)
         if on_queued:

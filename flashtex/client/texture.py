@@ -11,13 +11,13 @@ from pathlib import Path
 from ..core.paths import file_digest
 from ..mesh.header import MESH_EXTENSIONS
 from .http import DEFAULT_URL, ComfyClient, ServerAccess
-from .jobs import Job
+from .jobs import FILE_COLUMNS, Job
 from .model_files import check_workflow, format_problems
 from .names import job_id
 from .report import Log, stderr_line
 from .settings import resolve_settings, split_key
 from .single_job import run_job
-from .workflow import DEFAULT_WORKFLOW, LOAD_MESH, WorkflowError, load_workflow, patch_workflow
+from .workflow import DEFAULT_WORKFLOW, UPLOADED_INPUTS, WorkflowError, load_workflow, patch_workflow
 
 
 def run_texture(
@@ -32,6 +32,7 @@ def run_texture(
     log: Log = stderr_line,
     access: ServerAccess | None = None,
     settings: list[str] | None = None,
+    files: dict[str, str | os.PathLike] | None = None,
 ) -> Path:
     """Texture one mesh through a running ComfyUI and write its GLB to ``output``.
 
@@ -46,6 +47,8 @@ def run_texture(
 
     ``access``: headers (a token) and a CA bundle for a server behind a TLS proxy. ``settings``:
     ``Node.input=value`` texts (``--set``), checked against the server's ``/object_info``.
+    ``files``: the job's other files by column (``reference``, ``cameras``, ``environment``:
+    :data:`flashtex.client.jobs.FILE_COLUMNS`), uploaded with the mesh and wired in.
     """
     t0 = time.monotonic()
     if workflow is None:
@@ -67,11 +70,25 @@ def run_texture(
         if not eq or split_key(key) is None:
             raise ValueError(f"--set {text!r}: give it as Node.input=value (for example LoadMesh.up_axis=+Z)")
         cells.append((key.strip(), value))
-    job = Job(mesh, prompt.strip(), seed, negative.strip(), 0, str(mesh), tuple(cells))
-    patch_workflow(graph, "mesh.glb", job.prompt, job.seed, job.negative, "0" * 16)  # fail before uploading
+    given = []
+    for column, path in (files or {}).items():
+        if path is None:
+            continue
+        path = Path(path).expanduser().resolve()
+        suffixes = FILE_COLUMNS[column]
+        if not path.is_file():
+            raise ValueError(f"--{column} {path} not found")
+        if not path.name.lower().endswith(suffixes):
+            raise ValueError(f"--{column} {path.name} is not a {'/'.join(e[1:] for e in suffixes)} file")
+        given.append((column, path))
+    job = Job(mesh, prompt.strip(), seed, negative.strip(), 0, str(mesh), tuple(cells), files=tuple(given))
+    placeholders = {column: path.name for column, path in job.files}
+    patch_workflow(
+        graph, "mesh.glb", job.prompt, job.seed, job.negative, "0" * 16, placeholders
+    )  # fail early
     client = ComfyClient(server, access=access)
     info = client.object_info()
-    problems = check_workflow(graph, info, skip={(LOAD_MESH, "mesh_file")})
+    problems = check_workflow(graph, info, skip=set(UPLOADED_INPUTS))
     if problems:
         raise WorkflowError(format_problems(problems, client.url, client.folder_paths()))
     resolved, errors = resolve_settings(graph, info, job.cells)
@@ -79,7 +96,8 @@ def run_texture(
         raise ValueError("--set: " + "; ".join(errors))
     job = replace(job, settings=resolved)
     digest = file_digest(mesh, whole=True)
-    jid = job_id(digest, job.prompt, job.seed, job.negative, graph, job.cells)
+    file_digests = tuple((column, file_digest(path, whole=True)) for column, path in job.files)
+    jid = job_id(digest, job.prompt, job.seed, job.negative, graph, job.cells, file_digests)
     output = Path(output)
 
     def dest(node_files):

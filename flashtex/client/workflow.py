@@ -23,6 +23,15 @@ SEED_INPUTS = {
 LOAD_MESH = "FlashTexLoadMesh"
 EXPORT_GLB = "FlashTexExportGLB"
 OPTIMIZE = "FlashTexSDSOptimize"  # the legacy node, whose prompt input is set too
+# A job's files besides its mesh, by jobs-file column: the node input each is uploaded into.
+FILE_TARGETS = {
+    "reference": ("FlashTexLoadReferenceViews", "sheet"),
+    "cameras": ("FlashTexLoadReferenceViews", "rig"),
+    "environment": ("FlashTexEnvironmentLight", "environment"),
+}
+# The inputs a job's uploads fill, by the column (or texture option) that gives them: their
+# workflow values are replaced per job, so a server need not have them (check_workflow's skip).
+UPLOADED_INPUTS = {(LOAD_MESH, "mesh_file"): "mesh", **{v: k for k, v in FILE_TARGETS.items()}}
 
 
 class WorkflowError(ValueError):
@@ -93,7 +102,13 @@ def _set_text(node: dict, inputs: tuple[str, ...]) -> str | None:
 
 
 def patch_workflow(
-    graph: dict, mesh_name: str, prompt: str, seed: int | None, negative: str, job_id: str
+    graph: dict,
+    mesh_name: str,
+    prompt: str,
+    seed: int | None,
+    negative: str,
+    job_id: str,
+    files: dict[str, str] | None = None,
 ) -> dict:
     """A copy of an API-format ``graph`` set up for one job; ``graph`` itself is not changed.
 
@@ -110,10 +125,14 @@ def patch_workflow(
     * seed (when given): the ``seed`` input of KSampler, FlashTexSDSOptimize and
       FlashTexHashGridTexture nodes and ``noise_seed`` of KSamplerAdvanced (not when linked);
       a seed with no target is an error;
-    * every ``FlashTexExportGLB`` node: ``filename_prefix`` := ``flashtex/batch/<job_id>``.
+    * every ``FlashTexExportGLB`` node: ``filename_prefix`` := ``flashtex/batch/<job_id>``;
+    * ``files`` (column -> uploaded name, :data:`FILE_TARGETS`): ``reference`` goes into every
+      ``FlashTexLoadReferenceViews``' ``sheet``, ``cameras`` into its ``rig`` and
+      ``environment`` into every ``FlashTexEnvironmentLight``'s ``environment``; a file with no
+      such node is an error.
 
     Raises:
-        WorkflowError: when the job's prompt, negative prompt or seed has nowhere to go.
+        WorkflowError: when the job's prompt, negative prompt, seed or a file has nowhere to go.
     """
     check_api_workflow(graph)
     g = copy.deepcopy(graph)
@@ -144,6 +163,20 @@ def patch_workflow(
                 if name in inputs and not _is_link(inputs[name]):
                     inputs[name] = seed
                     targets["seed"] += 1
+    for column, name in (files or {}).items():
+        node_class, input_name = FILE_TARGETS[column]
+        hits = [
+            n
+            for n in g.values()
+            if n["class_type"] == node_class and not _is_link(n["inputs"].get(input_name))
+        ]
+        if not hits:
+            raise WorkflowError(
+                f"the job has a {column} file but the workflow has no {node_class} node to take it "
+                f"(its {input_name!r} input); use a workflow with one, such as flashtex_reference_images"
+            )
+        for node in hits:
+            node["inputs"][input_name] = name
     if prompt and not targets["prompt"]:
         raise WorkflowError(
             "the job has a prompt but the workflow has nowhere to put it: give the prompt's text node "

@@ -1,9 +1,10 @@
 """The server files a batch run may remove when it cleans up after itself, and only those.
 
-A run uploads meshes (and a glTF's buffers) to ``input/3d`` and ExportGLB leaves its GLBs in
-``output/flashtex/batch``. Cleaning up names each file as ``input:<path>`` or ``output:<path>``
-relative to ComfyUI's input or output folder; anything outside those two subfolders, or of
-another kind, is refused, so a cleanup request can never reach the user's own files.
+A run uploads meshes (and a glTF's buffers), reference sheets, rigs and environment maps to
+``input/3d``, and ExportGLB leaves its GLBs in ``output/flashtex/batch``. Cleaning up names each
+file as ``input:<path>`` or ``output:<path>`` relative to ComfyUI's input or output folder;
+anything outside those two subfolders, or of another kind, is refused, so a cleanup request can
+never reach the user's own files.
 """
 
 from __future__ import annotations
@@ -14,7 +15,22 @@ from .paths import PathError, resolve_inside
 
 BATCH_FOLDERS = {"input": "3d", "output": os.path.join("flashtex", "batch")}
 BATCH_SUFFIXES = {
-    "input": (".glb", ".gltf", ".bin", ".obj", ".mtl", ".ply", ".stl", ".png", ".jpg", ".jpeg"),
+    "input": (
+        ".glb",
+        ".gltf",
+        ".bin",
+        ".obj",
+        ".mtl",
+        ".ply",
+        ".stl",
+        ".png",
+        ".jpg",
+        ".jpeg",
+        ".webp",
+        ".hdr",
+        ".exr",
+        ".json",
+    ),  # fmt: skip
     "output": (".glb",),
 }
 

@@ -173,14 +173,43 @@ def jittered(
     cameras = cameras.to("cpu")
     if jitter_deg > 0:
         noise = draws.normal((len(cameras), 2), generator) * jitter_deg
-        dist = cameras.eye.norm(dim=-1)
-        cameras = orbit_tensors(
-            cameras.azimuth_deg + noise[:, 0], cameras.elevation_deg + noise[:, 1], dist, cameras.fov_deg
-        )
+        cameras = orbited(cameras, noise[:, 0], noise[:, 1])
     if pixel_jitter > 0:
         shift = (draws.rand((len(cameras), 2), generator) - 0.5) * pixel_jitter
         cameras = turned_by_pixels(cameras, shift, height)
     return cameras
+
+
+def orbited(cameras: Cameras, d_azimuth_deg: torch.Tensor, d_elevation_deg: torch.Tensor) -> Cameras:
+    """The cameras carried rigidly round the origin: up by ``d_elevation_deg`` (about the
+    horizontal axis across each camera's azimuth), then round +Y by ``d_azimuth_deg``, each (N,).
+
+    A look-at camera stays the look-at camera of its new angles; a camera of a rig (aimed
+    anywhere, rolled) keeps its aim and roll relative to the object.
+    """
+    a = torch.deg2rad(cameras.azimuth_deg)
+    axis = torch.stack([-torch.cos(a), torch.zeros_like(a), torch.sin(a)], -1)  # (N, 3)
+    t = torch.deg2rad(d_elevation_deg)[:, None, None]
+    k = torch.zeros(len(cameras), 3, 3, dtype=a.dtype, device=a.device)
+    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
+    k = k - k.transpose(1, 2)
+    eye3 = torch.eye(3, dtype=a.dtype, device=a.device)
+    rise = eye3 + torch.sin(t) * k + (1 - torch.cos(t)) * (k @ k)  # Rodrigues
+    y = torch.deg2rad(d_azimuth_deg)
+    c, s = torch.cos(y), torch.sin(y)
+    zero, one = torch.zeros_like(c), torch.ones_like(c)
+    turn = torch.stack([c, zero, s, zero, one, zero, -s, zero, c], -1).reshape(-1, 3, 3)
+    rot = turn @ rise
+    rot4 = torch.zeros_like(cameras.world_to_cam)
+    rot4[:, :3, :3], rot4[:, 3, 3] = rot.transpose(1, 2), 1.0
+    eye = torch.einsum("nij,nj->ni", rot, cameras.eye)
+    return Cameras(
+        eye,
+        cameras.world_to_cam @ rot4,
+        cameras.fov_deg,
+        cameras.azimuth_deg + d_azimuth_deg,
+        cameras.elevation_deg + d_elevation_deg,
+    )
 
 
 def look_at(

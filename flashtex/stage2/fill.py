@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
 
@@ -138,6 +138,7 @@ def unseen_pairs(
     pool: int = DEFAULT_POOL,
     backend: str = "auto",
     tolerance_px: float = DEFAULT_TOLERANCE_PX,
+    masks: torch.Tensor | None = None,
 ) -> UnseenPairs:
     """Draw ``pool`` points uniformly over the surface, tell which the N views (rendered at
     ``size`` x ``size``) see, and pair each unseen one with its nearest clearly seen one.
@@ -147,14 +148,21 @@ def unseen_pairs(
     surface just behind a silhouette is seen, but its pixels are fitted to a mix of it and what
     stands in front (the render's jitter moves the silhouette across them), so its colour is not
     the surface's. With nothing clearly seen there is nothing to copy from: no pairs. Runs on the
-    mesh's device; ``generator`` is a CPU generator.
+    mesh's device; ``generator`` is a CPU generator. ``masks`` (N, H, W) float in [0, 1], at any
+    size: the pixels of each view that show the object (the rest, thresholded at 0.5, show no
+    surface), or None.
     """
     check_range("pool", pool, 1, 1 << 22)
     cams = cameras.to(mesh.device)
     sampler = SurfaceSampler(mesh.v_pos, mesh.t_pos_idx)
     with torch.no_grad():
         points = sampler.points(*sampler.sample(pool, generator))
-        showing = pixels_showing(points, cams, surface(mesh, cams, size, size, backend), tolerance_px)
+        surf = surface(mesh, cams, size, size, backend)
+        if masks is not None:
+            m = masks.to(mesh.device, torch.float32)[:, None]
+            m = torch.nn.functional.interpolate(m, size=(size, size), mode="bilinear", antialias=True)
+            surf = replace(surf, mask=surf.mask & (m[:, 0] > 0.5))
+        showing = pixels_showing(points, cams, surf, tolerance_px)
         unseen, clear = points[showing == 0], points[showing == 9]
         fraction = float((showing > 0).float().mean())
         if clear.shape[0] == 0:
@@ -178,6 +186,7 @@ class UnseenFillTerm:
         cameras: the N reference cameras (as the references were made, unjittered).
         weight: the loss weight, >= 0.
         pool, batch: points drawn once, and unseen points used per step.
+        masks: (N, H, W) float in [0, 1], the pixels of each view that show the object, or None.
     """
 
     name = "fill"
@@ -189,11 +198,13 @@ class UnseenFillTerm:
         weight: float,
         pool: int = DEFAULT_POOL,
         batch: int = DEFAULT_BATCH,
+        masks: torch.Tensor | None = None,
     ) -> None:
         if not weight >= 0:
             raise ValueError(f"the fill weight must be >= 0. Got {weight}")
         check_range("batch", batch, 1, 1 << 20)
         self.cameras, self.weight, self.pool, self.batch = cameras.to("cpu"), float(weight), pool, batch
+        self.masks = masks
         self._pairs: dict[tuple, UnseenPairs] = {}
 
     def pairs(self, ctx) -> UnseenPairs:
@@ -203,8 +214,9 @@ class UnseenFillTerm:
         if key not in self._pairs:
             t0 = time.perf_counter()
             pairs = unseen_pairs(
-                ctx.mesh, self.cameras, cfg.resolution, ctx.generator, self.pool, cfg.backend
-            )
+                ctx.mesh, self.cameras, cfg.resolution, ctx.generator, self.pool, cfg.backend,
+                masks=self.masks,
+            )  # fmt: skip
             _log.info(
                 "%.1f%% of the surface is unseen by the %d reference views; filled from the nearest "
                 "seen surface (pairs made in %.1f s)",

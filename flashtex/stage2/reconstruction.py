@@ -2,7 +2,9 @@
 
 Images: references are ComfyUI IMAGE tensors, (N, H, W, 3) float32 display sRGB in [0, 1];
 renders are linear and converted to display sRGB (clamped) before comparison, on the pixels the
-mesh covers only. Each step moves the cameras a little (:func:`jittered`).
+mesh covers only, and of those only where the views' masks (N, H, W) float in [0, 1], thresholded
+at 0.5 at the render size, say the view shows the object. Each step moves the cameras a little
+(:func:`jittered`).
 """
 
 from __future__ import annotations
@@ -66,6 +68,39 @@ def render_field(
     return rgb, material
 
 
+def view_masks(
+    references: torch.Tensor, masks: torch.Tensor | None = None
+) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """``(rgb, masks)`` of reference views that may carry alpha.
+
+    Args:
+        references: (N, H, W, 3) or (N, H, W, 4) in [0, 1]; a fourth channel is alpha.
+        masks: (N, H, W) or (1, H, W) in [0, 1] (1: the pixel shows the object), or None.
+
+    Returns:
+        (N, H, W, 3) colour and (N, H, W) float32 masks, the product of the alpha and ``masks``,
+        or None when neither was given.
+
+    Raises:
+        ValueError: masks of another size or count than the views.
+    """
+    check_shape("references", references, ("N", "H", "W", "C"))
+    n, h, w, c = references.shape
+    if c not in (3, 4):
+        raise ValueError(f"reference views need 3 channels (RGB) or 4 (RGBA). Got {c}")
+    alpha = references[..., 3].float() if c == 4 else None
+    if masks is not None:
+        check_shape("masks", masks, ("M", "H", "W"))
+        if tuple(masks.shape[1:]) != (h, w) or masks.shape[0] not in (1, n):
+            raise ValueError(
+                f"got {masks.shape[0]} masks of {masks.shape[2]}x{masks.shape[1]} for {n} views of {w}x{h}; "
+                "give one mask a view (or one for all) the size of the views"
+            )
+        masks = masks.to(references.device).float().expand(n, h, w)
+        alpha = masks if alpha is None else alpha * masks
+    return references[..., :3], None if alpha is None else alpha.clamp(0, 1).contiguous()
+
+
 def masked_ssim_loss(a: torch.Tensor, b: torch.Tensor, mask: torch.Tensor, window: int = 11) -> torch.Tensor:
     """1 - SSIM of (N, H, W, 3) images over the pixels in ``mask`` (N, H, W); background zeroed."""
     import kornia
@@ -93,6 +128,8 @@ class ReconstructionTerm:
         specular, specular_samples: ``"split_sum"``, or ``"sampled"``: the mesh in the way of each
             pixel's specular lobe, found by that many samples a step
             (:class:`~flashtex.render.sampled_specular.SampledSpecular`).
+        masks: (N, H, W) float in [0, 1], the pixels of each view that count (alpha, or a
+            MASK), or None: every pixel the mesh covers counts.
 
     The defaults are :class:`~flashtex.stage2.config.OptimizeConfig`'s (:meth:`from_config`).
     """
@@ -101,7 +138,9 @@ class ReconstructionTerm:
     kind = "recon"
 
     @classmethod
-    def from_config(cls, references: torch.Tensor, cameras: Cameras, light, config: OptimizeConfig):
+    def from_config(
+        cls, references: torch.Tensor, cameras: Cameras, light, config: OptimizeConfig, masks=None
+    ):
         """The term with the settings a run's config gives it."""
         return cls(
             references,
@@ -115,6 +154,7 @@ class ReconstructionTerm:
             pixel_fraction=config.pixel_fraction,
             specular=config.specular,
             specular_samples=config.specular_samples,
+            masks=masks,
         )
 
     def __init__(
@@ -130,8 +170,11 @@ class ReconstructionTerm:
         pixel_fraction: float = _D.pixel_fraction,
         specular: str = _D.specular,
         specular_samples: int = _D.specular_samples,
+        masks: torch.Tensor | None = None,
     ) -> None:
         check_shape("references", references, ("N", "H", "W", 3))
+        if masks is not None:
+            check_shape("masks", masks, (references.shape[0], references.shape[1], references.shape[2]))
         if references.shape[0] != len(cameras):
             raise ValueError(
                 f"got {references.shape[0]} reference views for {len(cameras)} cameras; they must match "
@@ -144,12 +187,15 @@ class ReconstructionTerm:
             occlusion,
         )
         self.references = references.float().clamp(0, 1)
+        self.masks = None if masks is None else masks.float().clamp(0, 1)
+        self._masks: dict[tuple[int, torch.device], torch.Tensor] = {}
         self.cameras = cameras.to("cpu")
         self.light = light
         self._resized: dict[tuple[int, torch.device], torch.Tensor] = {}
         self._occlusion: dict[tuple[int, torch.device], ViewOcclusion] = {}
         self.pixel_fraction = float(pixel_fraction)
         self._tiles: dict[tuple[int, torch.device], tuple[PixelTiles, torch.Tensor, torch.Tensor]] = {}
+        self._tile_masks: dict[tuple[int, torch.device], torch.Tensor] = {}
         self.last_render: torch.Tensor | None = None
         check_choice("specular", specular, SPECULAR_MODELS)
         self.specular, self.specular_samples = specular, int(specular_samples)
@@ -167,6 +213,24 @@ class ReconstructionTerm:
             self._resized[key] = ref.permute(0, 2, 3, 1).contiguous()
         return self._resized[key]
 
+    def counted(self, res: int, device: torch.device | str = "cpu") -> torch.Tensor | None:
+        """(N, res, res) bool: the pixels the views' masks count at the render size (cached),
+        or None without masks."""
+        if self.masks is None:
+            return None
+        key = (res, concrete(device))
+        if key not in self._masks:
+            m = self.masks.to(device)[:, None]
+            if m.shape[-1] != res or m.shape[-2] != res:
+                m = F.interpolate(m, size=(res, res), mode="bilinear", antialias=True, align_corners=False)
+            self._masks[key] = m[:, 0] > 0.5
+        return self._masks[key]
+
+    def _counted(self, mask: torch.Tensor, res: int) -> torch.Tensor:
+        """``mask`` (N, res, res) of covered pixels, less those the views' masks do not count."""
+        counted = self.counted(res, mask.device)
+        return mask if counted is None else mask & counted
+
     def occlusion(self, ctx: StepContext) -> ViewOcclusion:
         """The shadowing ratios at the (unjittered) reference views, made on first use. What the
         blocked directions see instead of the sky is the references' mean linear radiance."""
@@ -178,7 +242,9 @@ class ReconstructionTerm:
             cams = self.cameras.to(ctx.mesh.device)
             with torch.no_grad():
                 surf = surface(ctx.mesh, cams, cfg.resolution, cfg.resolution, cfg.backend)
-                indirect = srgb_to_linear_torch(target[surf.mask]).mean(0)
+                counted = self._counted(surf.mask, cfg.resolution)
+                shown = target[counted] if bool(counted.any()) else target[surf.mask]
+                indirect = srgb_to_linear_torch(shown).mean(0)
             self._occlusion[key] = ViewOcclusion(
                 ctx.mesh, cams, cfg.resolution, self.light, indirect, backend=cfg.backend, surf=surf
             )
@@ -197,7 +263,8 @@ class ReconstructionTerm:
             with torch.no_grad():
                 surf = surface(ctx.mesh, cams, cfg.resolution, cfg.resolution, cfg.backend)
                 linear = srgb_to_linear_torch(target)
-                fallback = linear[surf.mask].mean(0)
+                counted = self._counted(surf.mask, cfg.resolution)
+                fallback = linear[counted if bool(counted.any()) else surf.mask].mean(0)
             if self.use_occlusion:
                 blocker = blocker_for(ctx.mesh, lambda: self.occlusion(ctx).shadows)
             else:
@@ -221,6 +288,9 @@ class ReconstructionTerm:
             target = self.target(cfg.resolution, ctx.mesh.device).reshape(-1, 3)
             target = torch.cat([target, target.new_zeros(1, 3)])
             self._tiles[key] = (sampler, target, torch.zeros_like(target))
+            counted = self.counted(cfg.resolution, ctx.mesh.device)
+            if counted is not None:
+                self._tile_masks[key] = torch.cat([counted.reshape(-1), counted.new_zeros(1)])
         return self._tiles[key]
 
     def __call__(self, ctx: StepContext) -> torch.Tensor:
@@ -235,7 +305,8 @@ class ReconstructionTerm:
             light = self.occlusion(ctx).light_for(surf.points, surf.mask)
         image, second = self._render(ctx, surf, light)
         self.last_render = image.detach()
-        return self._loss(image, self.target(cfg.resolution, image.device), surf.mask, second)
+        mask = self._counted(surf.mask, cfg.resolution)
+        return self._loss(image, self.target(cfg.resolution, image.device), mask, second)
 
     def _tiled(self, ctx: StepContext) -> torch.Tensor:
         """The loss on this step's random tiles; the preview is a canvas the tiles are painted on."""
@@ -249,7 +320,11 @@ class ReconstructionTerm:
             batch.put(canvas, image)
         n, r = len(self.cameras), ctx.config.resolution
         self.last_render = canvas[:-1].reshape(n, r, r, 3)
-        return self._loss(image, batch.gather(target), batch.surf.mask, second)
+        mask = batch.surf.mask
+        if self.masks is not None:
+            flat = self._tile_masks[(ctx.config.resolution, ctx.mesh.device)]
+            mask = mask & flat[batch.pixels]
+        return self._loss(image, batch.gather(target), mask, second)
 
     def _render(
         self, ctx: StepContext, surf: Surface, light

@@ -26,7 +26,7 @@ from .config import OptimizeConfig
 from .fill import UnseenFillTerm
 from .loop import OptimizeResult, optimize_field
 from .priors import prior_terms
-from .reconstruction import ReconstructionTerm
+from .reconstruction import ReconstructionTerm, view_masks
 from .regularisers import AlbedoSmoothnessTerm
 from .schedule import Schedule
 from .sds import Guidance, SDSConfig, SDSTerm
@@ -48,6 +48,7 @@ def train_texture(
     device: torch.device | str = "cpu",
     on_step: Callable[[int, int, torch.Tensor | None], None] | None = None,
     preview_every: int = 10,
+    masks: torch.Tensor | None = None,
 ) -> OptimizeResult:
     """Train a copy of ``field`` so the mesh's renders match ``references`` (and, with a
     ``guidance``, so random views score well under the diffusion model).
@@ -56,7 +57,8 @@ def train_texture(
         mesh: the mesh (with UVs, or the bump output is not trained: it needs tangents).
         field: the texture field (:mod:`flashtex.texture.field`, e.g. a HashGridField), on any device;
             it is not changed.
-        references: (N, H, W, 3) display-sRGB views in [0, 1], on any device.
+        references: (N, H, W, 3) display-sRGB views in [0, 1], on any device; or (N, H, W, 4)
+            with alpha: pixels of alpha below 0.5 show no object and count for nothing.
         cameras: the N cameras of the references (default: FlashTex's canonical four).
         light: the light the references were made under (default: the built-in studio).
         config: loop settings (iterations, resolution, lr, weights, seed).
@@ -70,6 +72,9 @@ def train_texture(
             of the latest render of the SDS term if it ran at that step, else of the
             reconstruction, every ``preview_every`` steps and at the last one (else None). An
             exception it raises ends the run.
+        masks: (N, H, W) or (1, H, W) in [0, 1], 1 where a view shows the object (multiplied
+            with the alpha): the rest is neither fitted nor counted as seen, and what no view
+            shows is filled from the nearest surface one does (:mod:`flashtex.stage2.fill`).
 
     Returns:
         The trained copy, on ``device``, with its per-step losses.
@@ -83,14 +88,15 @@ def train_texture(
     cameras = cameras if cameras is not None else canonical_cameras()
     light = (light if light is not None else default_light()).to(device)
     rm = mesh.to(device) if isinstance(mesh, RenderMesh) else RenderMesh.from_mesh(mesh, device)
+    references, masks = view_masks(references.to(device), masks)
     terms: list = [
-        ReconstructionTerm.from_config(references.to(device), cameras, light, config),
+        ReconstructionTerm.from_config(references, cameras, light, config, masks),
         AlbedoSmoothnessTerm(rm, config.lambda_reg),
     ]
     terms += prior_terms(
         rm, config.lambda_metallic_binary, config.lambda_roughness_smooth, config.lambda_bump
     )
-    terms.append(UnseenFillTerm(cameras, config.lambda_fill))
+    terms.append(UnseenFillTerm(cameras, config.lambda_fill, masks=masks))
     if guidance is not None:
         terms.append(SDSTerm(guidance, light, sds or SDSConfig(), canonical=cameras))
     schedule = Schedule(warmup=warmup, alternate=guidance is not None)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import os
 import struct
 
@@ -24,11 +25,13 @@ import numpy as np
 from ..core.color import linear_to_srgb
 from ..mesh.normals import mesh_normals
 from ..mesh.tangents import vertex_tangents
+from ..mesh.triangle_mesh import Mesh
 from .bake import BakedMesh
 
 _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
 _FLOAT, _UNSIGNED_INT = 5126, 5125
 _LINEAR, _LINEAR_MIPMAP_LINEAR, _REPEAT = 9729, 9987, 10497
+MAP_KEYS = ("base_color", "metallic_roughness", "normal")
 
 
 def encode_maps(baked: BakedMesh) -> dict[str, np.ndarray]:
@@ -59,49 +62,28 @@ def _png(image: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
-def glb_bytes(baked: BakedMesh, name: str | None = None, extras: dict | None = None) -> bytes:
-    """Serialise ``baked`` to GLB bytes.
+class _GlbWriter:
+    """The binary chunk of a GLB as it is filled (buffer views, accessors) and the file it makes."""
 
-    Args:
-        baked: mesh with UVs plus maps.
-        name: mesh and material name (default: the mesh's name).
-        extras: JSON-serialisable metadata stored in ``asset.extras`` (e.g. the prompt).
+    def __init__(self) -> None:
+        self.chunks: list[bytes] = []
+        self.views: list[dict] = []
+        self.accessors: list[dict] = []
 
-    Raises:
-        ValueError: the mesh has no UVs or ``to_world`` mirrors (negative determinant).
-    """
-    mesh = baked.mesh
-    if mesh.v_uv is None:
-        raise ValueError("the mesh has no UVs; bake it first")
-    linear = mesh.to_world[:3, :3]
-    if np.linalg.det(linear) <= 0:
-        raise ValueError("to_world must not mirror or collapse the mesh")
-    v_nrm_local = mesh_normals(mesh)
-    tangent_local = vertex_tangents(mesh.v_pos, v_nrm_local, mesh.v_uv, mesh.t_pos_idx)
-    pos = mesh.v_pos.astype(np.float64) @ linear.T + mesh.to_world[:3, 3]
-    nrm = v_nrm_local.astype(np.float64) @ np.linalg.inv(linear)
-    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-20)
-    tan = tangent_local[:, :3].astype(np.float64) @ linear.T
-    tan /= np.maximum(np.linalg.norm(tan, axis=1, keepdims=True), 1e-20)
-    tangent = np.concatenate([tan, tangent_local[:, 3:]], axis=1)
-
-    chunks: list[bytes] = []
-    views: list[dict] = []
-
-    def add_view(data: bytes, target: int | None = None) -> int:
-        offset = sum(len(c) for c in chunks)
+    def add_view(self, data: bytes, target: int | None = None) -> int:
+        offset = sum(len(c) for c in self.chunks)
         view = {"buffer": 0, "byteOffset": offset, "byteLength": len(data)}
         if target is not None:
             view["target"] = target
-        chunks.append(data + b"\0" * (-len(data) % 4))
-        views.append(view)
-        return len(views) - 1
+        self.chunks.append(data + b"\0" * (-len(data) % 4))
+        self.views.append(view)
+        return len(self.views) - 1
 
-    accessors: list[dict] = []
-
-    def add_accessor(array: np.ndarray, kind: str, component: int, target: int, bounds: bool = False) -> int:
+    def add_accessor(
+        self, array: np.ndarray, kind: str, component: int, target: int, bounds: bool = False
+    ) -> int:
         acc = {
-            "bufferView": add_view(array.tobytes(), target),
+            "bufferView": self.add_view(array.tobytes(), target),
             "componentType": component,
             "count": int(array.shape[0]),
             "type": kind,
@@ -109,24 +91,114 @@ def glb_bytes(baked: BakedMesh, name: str | None = None, extras: dict | None = N
         if bounds:
             acc["min"] = array.min(axis=0).tolist()
             acc["max"] = array.max(axis=0).tolist()
-        accessors.append(acc)
-        return len(accessors) - 1
+        self.accessors.append(acc)
+        return len(self.accessors) - 1
 
+    def glb(self, doc: dict) -> bytes:
+        doc["accessors"], doc["bufferViews"] = self.accessors, self.views
+        binary = b"".join(self.chunks)
+        doc["buffers"] = [{"byteLength": len(binary)}]
+        text = json.dumps(doc, separators=(",", ":")).encode()
+        text += b" " * (-len(text) % 4)
+        total = 12 + 8 + len(text) + 8 + len(binary)
+        return b"".join(
+            [
+                struct.pack("<4sII", b"glTF", 2, total),
+                struct.pack("<I4s", len(text), b"JSON"),
+                text,
+                struct.pack("<I4s", len(binary), b"BIN\0"),
+                binary,
+            ]
+        )
+
+
+def _placed(mesh: Mesh, v_nrm_local: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(linear part, positions, unit normals)`` of the mesh in its file's frame (``to_world``)."""
+    linear = mesh.to_world[:3, :3]
+    if np.linalg.det(linear) <= 0:
+        raise ValueError("to_world must not mirror or collapse the mesh")
+    pos = mesh.v_pos.astype(np.float64) @ linear.T + mesh.to_world[:3, 3]
+    nrm = v_nrm_local.astype(np.float64) @ np.linalg.inv(linear)
+    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-20)
+    return linear, pos, nrm
+
+
+def _quaternion(r: np.ndarray) -> list[float]:
+    """The unit quaternion (x, y, z, w) of a (3, 3) rotation."""
+    w = math.sqrt(max(0.0, 1.0 + r[0, 0] + r[1, 1] + r[2, 2])) / 2
+    x = math.copysign(math.sqrt(max(0.0, 1.0 + r[0, 0] - r[1, 1] - r[2, 2])) / 2, r[2, 1] - r[1, 2])
+    y = math.copysign(math.sqrt(max(0.0, 1.0 - r[0, 0] + r[1, 1] - r[2, 2])) / 2, r[0, 2] - r[2, 0])
+    z = math.copysign(math.sqrt(max(0.0, 1.0 - r[0, 0] - r[1, 1] + r[2, 2])) / 2, r[1, 0] - r[0, 1])
+    q = np.array([x, y, z, w])
+    return (q / np.linalg.norm(q)).tolist()
+
+
+def _add_cameras(doc: dict, cameras: list[dict] | None) -> None:
+    """Append glTF perspective cameras, one node each, to the document's scene.
+
+    ``cameras``: dicts of ``name``, ``camera_to_world`` (4, 4) rigid (glTF camera axes: looking
+    down local -Z, +Y up), ``yfov_deg`` and ``aspect``."""
+    for cam in cameras or []:
+        m = np.asarray(cam["camera_to_world"], np.float64)
+        doc.setdefault("cameras", []).append(
+            {
+                "name": cam["name"],
+                "type": "perspective",
+                "perspective": {
+                    "yfov": math.radians(float(cam["yfov_deg"])),
+                    "aspectRatio": float(cam["aspect"]),
+                    "znear": 0.01,
+                },
+            }
+        )
+        doc["nodes"].append(
+            {
+                "name": cam["name"],
+                "camera": len(doc["cameras"]) - 1,
+                "translation": m[:3, 3].tolist(),
+                "rotation": _quaternion(m[:3, :3]),
+            }
+        )
+        doc["scenes"][0]["nodes"].append(len(doc["nodes"]) - 1)
+
+
+def glb_bytes(
+    baked: BakedMesh, name: str | None = None, extras: dict | None = None, cameras: list[dict] | None = None
+) -> bytes:
+    """Serialise ``baked`` to GLB bytes.
+
+    Args:
+        baked: mesh with UVs plus maps.
+        name: mesh and material name (default: the mesh's name).
+        extras: JSON-serialisable metadata stored in ``asset.extras`` (e.g. the prompt).
+        cameras: glTF cameras to add (:func:`_add_cameras`), in the file's frame.
+
+    Raises:
+        ValueError: the mesh has no UVs or ``to_world`` mirrors (negative determinant).
+    """
+    mesh = baked.mesh
+    if mesh.v_uv is None:
+        raise ValueError("the mesh has no UVs; bake it first")
+    v_nrm_local = mesh_normals(mesh)
+    linear, pos, nrm = _placed(mesh, v_nrm_local)
+    tangent_local = vertex_tangents(mesh.v_pos, v_nrm_local, mesh.v_uv, mesh.t_pos_idx)
+    tan = tangent_local[:, :3].astype(np.float64) @ linear.T
+    tan /= np.maximum(np.linalg.norm(tan, axis=1, keepdims=True), 1e-20)
+    tangent = np.concatenate([tan, tangent_local[:, 3:]], axis=1)
+
+    out = _GlbWriter()
     f32 = np.float32
     attributes = {
-        "POSITION": add_accessor(pos.astype(f32), "VEC3", _FLOAT, _ARRAY_BUFFER, bounds=True),
-        "NORMAL": add_accessor(nrm.astype(f32), "VEC3", _FLOAT, _ARRAY_BUFFER),
-        "TANGENT": add_accessor(tangent.astype(f32), "VEC4", _FLOAT, _ARRAY_BUFFER),
-        "TEXCOORD_0": add_accessor(mesh.v_uv.astype(f32), "VEC2", _FLOAT, _ARRAY_BUFFER),
+        "POSITION": out.add_accessor(pos.astype(f32), "VEC3", _FLOAT, _ARRAY_BUFFER, bounds=True),
+        "NORMAL": out.add_accessor(nrm.astype(f32), "VEC3", _FLOAT, _ARRAY_BUFFER),
+        "TANGENT": out.add_accessor(tangent.astype(f32), "VEC4", _FLOAT, _ARRAY_BUFFER),
+        "TEXCOORD_0": out.add_accessor(mesh.v_uv.astype(f32), "VEC2", _FLOAT, _ARRAY_BUFFER),
     }
-    indices = add_accessor(
+    indices = out.add_accessor(
         mesh.t_pos_idx.astype(np.uint32).reshape(-1), "SCALAR", _UNSIGNED_INT, _ELEMENT_ARRAY_BUFFER
     )
     images = encode_maps(baked)
-    image_ids = {}
-    for i, key in enumerate(("base_color", "metallic_roughness", "normal")):
-        image_ids[key] = i
-        add_view(_png(images[key]))
+    image_views = [out.add_view(_png(images[k])) for k in MAP_KEYS]
     name = name or mesh.name
     doc = {
         "asset": {"version": "2.0", "generator": "FlashTex node pack"},
@@ -153,32 +225,53 @@ def glb_bytes(baked: BakedMesh, name: str | None = None, extras: dict | None = N
         "samplers": [
             {"magFilter": _LINEAR, "minFilter": _LINEAR_MIPMAP_LINEAR, "wrapS": _REPEAT, "wrapT": _REPEAT}
         ],
-        "textures": [
-            {"sampler": 0, "source": image_ids[k]} for k in ("base_color", "metallic_roughness", "normal")
-        ],
+        "textures": [{"sampler": 0, "source": i} for i in range(len(MAP_KEYS))],
         "images": [
-            {"bufferView": len(views) - 3 + i, "mimeType": "image/png", "name": f"{name}_{k}"}
-            for i, k in enumerate(("base_color", "metallic_roughness", "normal"))
+            {"bufferView": view, "mimeType": "image/png", "name": f"{name}_{k}"}
+            for view, k in zip(image_views, MAP_KEYS, strict=True)
         ],
-        "accessors": accessors,
-        "bufferViews": views,
     }
-    binary = b"".join(chunks)
-    doc["buffers"] = [{"byteLength": len(binary)}]
     if extras:
         doc["asset"]["extras"] = extras
-    text = json.dumps(doc, separators=(",", ":")).encode()
-    text += b" " * (-len(text) % 4)
-    total = 12 + 8 + len(text) + 8 + len(binary)
-    return b"".join(
-        [
-            struct.pack("<4sII", b"glTF", 2, total),
-            struct.pack("<I4s", len(text), b"JSON"),
-            text,
-            struct.pack("<I4s", len(binary), b"BIN\0"),
-            binary,
-        ]
+    _add_cameras(doc, cameras)
+    return out.glb(doc)
+
+
+def plain_glb_bytes(mesh: Mesh, name: str | None = None, cameras: list[dict] | None = None) -> bytes:
+    """A GLB of a mesh with no texture: positions and normals in the file's frame, the file's
+    vertex colours (``COLOR_0``) when it has them, one plain material (base colour white,
+    metallic 0, roughness 0.5, two-sided), and ``cameras`` (:func:`_add_cameras`)."""
+    _, pos, nrm = _placed(mesh, mesh_normals(mesh))
+    out = _GlbWriter()
+    f32 = np.float32
+    attributes = {
+        "POSITION": out.add_accessor(pos.astype(f32), "VEC3", _FLOAT, _ARRAY_BUFFER, bounds=True),
+        "NORMAL": out.add_accessor(nrm.astype(f32), "VEC3", _FLOAT, _ARRAY_BUFFER),
+    }
+    if mesh.v_color is not None:
+        attributes["COLOR_0"] = out.add_accessor(mesh.v_color.astype(f32), "VEC3", _FLOAT, _ARRAY_BUFFER)
+    indices = out.add_accessor(
+        mesh.t_pos_idx.astype(np.uint32).reshape(-1), "SCALAR", _UNSIGNED_INT, _ELEMENT_ARRAY_BUFFER
     )
+    name = name or mesh.name
+    doc = {
+        "asset": {"version": "2.0", "generator": "FlashTex node pack"},
+        "scene": 0,
+        "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0, "name": name}],
+        "meshes": [
+            {"name": name, "primitives": [{"attributes": attributes, "indices": indices, "material": 0}]}
+        ],
+        "materials": [
+            {
+                "name": f"{name}_plain",
+                "pbrMetallicRoughness": {"metallicFactor": 0.0, "roughnessFactor": 0.5},
+                "doubleSided": True,
+            }
+        ],
+    }
+    _add_cameras(doc, cameras)
+    return out.glb(doc)
 
 
 def write_glb(baked: BakedMesh, path: str | os.PathLike, **kwargs) -> str:
