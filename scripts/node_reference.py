@@ -65,7 +65,8 @@ def _describe(spec: list) -> tuple[str, str, str, str]:
         default = json.dumps(default) if default else '""'
     if options is not None:
         shown = ", ".join(f"`{o}`" for o in options[:8]) + (", ..." if len(options) > 8 else "")
-        span = shown if not opts.get("file_upload") and len(options) <= 8 else "files in input/"
+        upload = opts.get("file_upload") or opts.get("image_upload")
+        span = shown if not upload and len(options) <= 8 else "files in input/"
     elif "min" in opts or "max" in opts:
         span = f"{_number(opts.get('min', '-inf'))} .. {_number(opts.get('max', 'inf'))}"
     else:
