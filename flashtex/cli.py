@@ -16,7 +16,25 @@ from .client.cli import add_queue, add_texture
 from .mesh.header import MESH_EXTENSIONS
 
 
+def _need_library(command: str) -> None:
+    """Raise a clear error when the library's packages (torch and the ``library`` extra) are missing:
+    ``pip install .`` alone installs the client, which ``texture`` and ``queue`` need."""
+    missing = []
+    for module in ("torch", "numpy", "trimesh", "kornia", "PIL"):
+        try:
+            __import__(module)
+        except ImportError:
+            missing.append(module)
+    if missing:
+        raise RuntimeError(
+            f"{command} runs the library, which needs {', '.join(missing)}: install torch "
+            "(https://pytorch.org, the build for your GPU or CPU), then pip install 'flashtex[library]' "
+            "(in a checkout: pip install '.[library]'); texture and queue need neither"
+        )
+
+
 def _demo(args: argparse.Namespace) -> int:
+    _need_library("flashtex demo")
     from .core.devices import concrete
     from .demo import run_demo
     from .mesh.load import load_mesh
@@ -44,6 +62,7 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 def _views(args: argparse.Namespace) -> int:
+    _need_library("flashtex views")
     from .light.builtin import default_light
     from .mesh.load import load_mesh
     from .render.cameras import orbit_cameras

@@ -19,7 +19,8 @@ def pyproject() -> dict:
 def test_requirements_txt_matches_pyproject():
     reqs = [line.strip() for line in (REPO / "requirements.txt").read_text().splitlines()]
     reqs = [r for r in reqs if r and not r.startswith("#")]
-    assert sorted(reqs) == sorted(pyproject()["project"]["dependencies"])
+    project = pyproject()["project"]
+    assert sorted(reqs) == sorted(project["dependencies"] + project["optional-dependencies"]["library"])
 
 
 def test_registry_fields():

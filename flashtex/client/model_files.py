@@ -14,6 +14,8 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 
+from .node_defs import input_def
+
 
 @dataclass(frozen=True)
 class ModelFile:
@@ -239,21 +241,6 @@ class WorkflowProblem:
     folder: str | None = None
 
 
-def combo_options(spec) -> list | None:
-    """The options of a combo input spec from ``/object_info`` (None if the input is no combo).
-
-    ComfyUI writes combos as ``[[options...], {...}]`` (classic nodes) or
-    ``["COMBO", {"options": [...]}]`` (v3 nodes)."""
-    if not isinstance(spec, list | tuple) or not spec:
-        return None
-    if isinstance(spec[0], list | tuple):
-        return list(spec[0])
-    if spec[0] == "COMBO" and len(spec) > 1 and isinstance(spec[1], dict):
-        options = spec[1].get("options")
-        return list(options) if isinstance(options, list | tuple) else None
-    return None
-
-
 def check_workflow(graph: dict, object_info: dict, skip: set[tuple[str, str]] = frozenset()) -> list:
     """Every node class the server lacks and every combo input (model files among them) whose
     value is not one of the server's options; ``skip`` names ``(class, input)`` pairs to leave
@@ -265,15 +252,11 @@ def check_workflow(graph: dict, object_info: dict, skip: set[tuple[str, str]] = 
         if info is None:
             problems.append(WorkflowProblem(str(node_id), class_type, None, None, "node"))
             continue
-        specs = {
-            **(info.get("input", {}).get("required") or {}),
-            **(info.get("input", {}).get("optional") or {}),
-        }
         for name, value in (node.get("inputs") or {}).items():
             if not isinstance(value, str) or (class_type, name) in skip:
                 continue
-            options = combo_options(specs.get(name))
-            if options is None or value in options:
+            inp = input_def(object_info, class_type, name)
+            if inp is None or inp.choices is None or value in inp.choices:
                 continue
             entry = published(value)
             folder = LOADER_FOLDERS.get((class_type, name))

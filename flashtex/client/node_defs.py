@@ -122,14 +122,36 @@ class WidgetSlot:
     input: InputDef
 
 
-def normalise_input(name: str, spec: Any, optional: bool) -> InputDef:
-    raw_type = spec[0] if isinstance(spec, (list, tuple)) and spec else spec
+def normalise_input(name: str, spec: Any, optional: bool = False) -> InputDef:
+    """One ``/object_info`` input spec as an :class:`InputDef`: the one reader of specs (the
+    frontend model here, the model-file check, the per-job settings).
+
+    >>> normalise_input("up_axis", [["+Y", "+Z"], {"default": "+Y"}]).choices
+    ('+Y', '+Z')
+    >>> normalise_input("sheet", ["COMBO", {"options": ["a.png"]}]).choices
+    ('a.png',)
+    """
+    if isinstance(spec, (list, tuple)) and not spec:
+        return InputDef(name, "", {}, optional, None)
+    raw_type = spec[0] if isinstance(spec, (list, tuple)) else spec
     opts = spec[1] if isinstance(spec, (list, tuple)) and len(spec) > 1 and isinstance(spec[1], dict) else {}
-    if isinstance(raw_type, list):
+    if isinstance(raw_type, (list, tuple)):
         return InputDef(name, "COMBO", opts, optional, tuple(raw_type))
     if raw_type == "COMBO":
-        return InputDef(name, "COMBO", opts, optional, tuple(opts.get("options") or ()))
+        options = opts.get("options")
+        choices = tuple(options) if isinstance(options, (list, tuple)) else None
+        return InputDef(name, "COMBO", opts, optional, choices)
     return InputDef(name, str(raw_type), opts, optional, None)
+
+
+def input_def(object_info: dict, class_type: str, name: str) -> InputDef | None:
+    """Input ``name`` of node class ``class_type`` in ``/object_info`` (required, optional or
+    hidden), or None when the class or the input is unknown."""
+    inputs = (object_info.get(class_type) or {}).get("input") or {}
+    for group in ("required", "optional"):
+        if name in (inputs.get(group) or {}):
+            return normalise_input(name, inputs[group][name], group == "optional")
+    return None
 
 
 def node_inputs(info: dict) -> dict[str, InputDef]:

@@ -2,27 +2,21 @@
 
 ComfyUI sends a client id's ``executing`` (``{"node", "prompt_id"}``) and ``progress``
 (``{"value", "max", "node", "prompt_id"}``) messages on ``/ws?clientId=<id>``. This reads them
-with a small RFC 6455 client on the standard library (text frames in, pongs out) in a daemon
-thread, and turns them into lines such as ``node 7 FlashTexSDSOptimize: step 120/400``: one on
-each new node, then at most one every ``every`` seconds while a node reports steps.
+with websocket-client (the client ComfyUI's own API example uses) in a daemon thread, and turns
+them into lines such as ``node 7 FlashTexSDSOptimize: step 120/400``: one on each new node, then
+at most one every ``every`` seconds while a node reports steps.
 """
 
 from __future__ import annotations
 
-import base64
 import json
 import math
-import os
-import socket
-import struct
 import threading
 import time
 import urllib.parse
 from collections.abc import Callable
 
 from .http import ServerAccess
-
-_OP_TEXT, _OP_BINARY, _OP_CLOSE, _OP_PING, _OP_PONG = 1, 2, 8, 9, 10
 
 
 class WebSocketError(OSError):
@@ -34,93 +28,51 @@ class WebSocket:
     with the access's CA bundle; the access's headers (a token) go with the handshake."""
 
     def __init__(self, url: str, timeout: float = 10.0, access: ServerAccess | None = None) -> None:
+        import websocket
+
         parts = urllib.parse.urlsplit(url)
         if parts.scheme not in ("ws", "wss") or not parts.hostname:
             raise WebSocketError(f"{url!r} is not a ws:// or wss:// address")
         access = access or ServerAccess()
-        tls = parts.scheme == "wss"
-        self.sock = socket.create_connection(
-            (parts.hostname, parts.port or (443 if tls else 80)), timeout=timeout
-        )
-        if tls:
-            self.sock = access.ssl_context().wrap_socket(self.sock, server_hostname=parts.hostname)
-        key = base64.b64encode(os.urandom(16)).decode()
-        path = parts.path + (f"?{parts.query}" if parts.query else "")
-        extra = "".join(f"{name}: {value}\r\n" for name, value in access.headers)
-        request = (
-            f"GET {path or '/'} HTTP/1.1\r\nHost: {parts.netloc}\r\nUpgrade: websocket\r\n"
-            f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n{extra}\r\n"
-        )
-        self.sock.sendall(request.encode())
-        head = b""
-        while b"\r\n\r\n" not in head:
-            block = self.sock.recv(4096)
-            if not block:
-                raise WebSocketError(f"{url}: the server closed the connection during the handshake")
-            head += block
-        head, self._buffer = head.split(b"\r\n\r\n", 1)
-        status = head.split(b"\r\n", 1)[0].decode(errors="replace")
-        if " 101 " not in status + " ":
-            raise WebSocketError(f"{url}: no websocket here ({status})")
-        self.sock.settimeout(None)
-
-    def _read(self, n: int) -> bytes:
-        while len(self._buffer) < n:
-            block = self.sock.recv(65536)
-            if not block:
-                raise WebSocketError("the connection closed")
-            self._buffer += block
-        data, self._buffer = self._buffer[:n], self._buffer[n:]
-        return data
-
-    def _send(self, opcode: int, payload: bytes = b"") -> None:
-        mask = os.urandom(4)
-        n = len(payload)
-        size = bytes([0x80 | n]) if n < 126 else bytes([0x80 | 126]) + struct.pack(">H", n)
-        masked = bytes(b ^ mask[i % 4] for i, b in enumerate(payload))
-        self.sock.sendall(bytes([0x80 | opcode]) + size + mask + masked)
+        self._closed = websocket.WebSocketConnectionClosedException
+        try:
+            self._ws = websocket.create_connection(
+                url,
+                timeout=timeout,
+                header=[f"{name}: {value}" for name, value in access.headers],
+                sslopt={"context": access.ssl_context()} if parts.scheme == "wss" else None,
+                enable_multithread=True,
+            )
+        except websocket.WebSocketException as exc:
+            raise WebSocketError(f"{url}: no websocket here ({exc})") from exc
+        self._ws.settimeout(None)
 
     def recv(self) -> str | None:
         """The next text message (binary ones, ComfyUI's preview images, are skipped); None once
-        the server closes the connection."""
-        message, kind = b"", None
+        the server closes the connection. Pings are answered as they come."""
+        import websocket
+
         while True:
-            first, second = self._read(2)
-            opcode, n = first & 0x0F, second & 0x7F
-            if n == 126:
-                n = struct.unpack(">H", self._read(2))[0]
-            elif n == 127:
-                n = struct.unpack(">Q", self._read(8))[0]
-            mask = self._read(4) if second & 0x80 else b""
-            payload = self._read(n)
-            if mask:
-                payload = bytes(b ^ mask[i % 4] for i, b in enumerate(payload))
-            if opcode == _OP_CLOSE:
+            try:
+                opcode, data = self._ws.recv_data()
+            except self._closed:
                 return None
-            if opcode == _OP_PING:
-                self._send(_OP_PONG, payload)
-                continue
-            if opcode == _OP_PONG:
-                continue
-            if opcode in (_OP_TEXT, _OP_BINARY):
-                message, kind = payload, opcode
-            else:  # a continuation frame
-                message += payload
-            if first & 0x80:
-                if kind == _OP_TEXT:
-                    return message.decode("utf-8", errors="replace")
-                message, kind = b"", None
+            except websocket.WebSocketException as exc:
+                raise WebSocketError(str(exc)) from exc
+            if opcode == websocket.ABNF.OPCODE_CLOSE:
+                return None
+            if opcode == websocket.ABNF.OPCODE_TEXT:
+                return data.decode("utf-8", errors="replace") if isinstance(data, bytes) else data
+
+    def send(self, text: str) -> None:
+        """Send a text message (any length: websocket-client frames it)."""
+        self._ws.send(text)
 
     def close(self) -> None:
         try:
-            self._send(_OP_CLOSE)
+            self._ws.close(timeout=1)
         except OSError:
             pass
-        try:
-            self.sock.shutdown(socket.SHUT_RDWR)
-        except OSError:
-            pass
-        self.sock.close()
 
 
 def node_name(graph: dict, node_id: str) -> str:

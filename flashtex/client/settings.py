@@ -13,7 +13,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from .model_files import combo_options
+from .node_defs import InputDef, input_def
 from .workflow import UPLOADED_INPUTS
 
 Setting = tuple[str, str, Any]  # (node id, input name, value)
@@ -45,25 +45,21 @@ def matching_nodes(graph: dict, ref: str) -> list[str]:
     return [nid for nid, node in graph.items() if isinstance(node, dict) and want in _names(str(nid), node)]
 
 
-def _spec(object_info: dict, class_type: str, name: str) -> list | None:
-    inputs = (object_info.get(class_type) or {}).get("input") or {}
-    for group in ("required", "optional"):
-        if name in (inputs.get(group) or {}):
-            return inputs[group][name]
-    return None
-
-
-def coerce(value: Any, spec: list) -> Any:
-    """``value`` (a CSV cell's text, or a JSON value) as the input ``spec`` of ``/object_info`` takes it.
+def coerce(value: Any, inp: InputDef) -> Any:
+    """``value`` (a CSV cell's text, or a JSON value) as the input ``inp`` (its ``/object_info``
+    spec read by :func:`flashtex.client.node_defs.normalise_input`) takes it.
 
     Raises:
         ValueError: the wrong type, outside ``min``..``max``, or not one of a combo's options.
 
-    >>> coerce("12", ["INT", {"min": 1, "max": 100}]), coerce("+Z", [["+Y", "+Z"], {}])
-    (12, '+Z')
+    >>> from flashtex.client.node_defs import normalise_input
+    >>> coerce("12", normalise_input("n", ["INT", {"min": 1, "max": 100}]))
+    12
+    >>> coerce("+Z", normalise_input("a", [["+Y", "+Z"], {}]))
+    '+Z'
     """
-    kind, opts = spec[0], (spec[1] if len(spec) > 1 and isinstance(spec[1], dict) else {})
-    options = combo_options(spec)
+    kind, opts = inp.type, inp.opts
+    options = list(inp.choices) if inp.choices is not None else None
     text = value.strip() if isinstance(value, str) else value
     if options is not None:
         if text not in options:
@@ -125,9 +121,9 @@ def resolve_settings(
             continue
         for nid in nodes:
             node = graph[nid]
-            spec = _spec(object_info, node.get("class_type", ""), name)
+            inp = input_def(object_info, node.get("class_type", ""), name)
             where = f"column {column!r} (node {nid} {node.get('class_type')})"
-            if spec is None:
+            if inp is None:
                 errors.append(f"{where}: the node has no input {name!r}")
                 break
             column = UPLOADED_INPUTS.get((node.get("class_type"), name))
@@ -142,7 +138,7 @@ def resolve_settings(
                 errors.append(f"{where}: {name!r} is connected to another node in the workflow")
                 break
             try:
-                settings.append((nid, name, coerce(value, spec)))
+                settings.append((nid, name, coerce(value, inp)))
             except ValueError as exc:
                 errors.append(f"{where}: {exc}")
                 break

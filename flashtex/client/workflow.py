@@ -53,12 +53,14 @@ def load_workflow(path: str | os.PathLike) -> dict:
         raise WorkflowError(f"cannot read the workflow {path}: {exc.strerror or exc}") from exc
     except ValueError as exc:
         raise WorkflowError(f"workflow {path} is not JSON: {exc}") from exc
-    check_api_workflow(graph, str(path))
+    check_batch_workflow(graph, str(path))
     return graph
 
 
-def check_api_workflow(graph, source: str = "the workflow") -> None:
-    """Raise :class:`WorkflowError` unless ``graph`` is an API-format graph with an ExportGLB node."""
+def check_batch_workflow(graph, source: str = "the workflow") -> None:
+    """Raise :class:`WorkflowError` unless a batch can run ``graph``: an API-format graph with a
+    LoadMesh to take each job's mesh and an ExportGLB to give its GLB (the shape only; the
+    tests' workflow checker validates a graph against a server's ``/object_info``)."""
     if isinstance(graph, dict) and isinstance(graph.get("nodes"), list) and "links" in graph:
         raise WorkflowError(
             f"{source} is a UI workflow; in ComfyUI use Workflow > Export (API) and pass that file"
@@ -134,7 +136,7 @@ def patch_workflow(
     Raises:
         WorkflowError: when the job's prompt, negative prompt, seed or a file has nowhere to go.
     """
-    check_api_workflow(graph)
+    check_batch_workflow(graph)
     g = copy.deepcopy(graph)
     targets = {"prompt": 0, "negative": 0, "seed": 0}
     for node in g.values():

@@ -8,9 +8,10 @@ import pytest
 
 from flashtex.client.http import format_execution_error, format_prompt_error, output_files
 from flashtex.client.jobs import JobsFileError, load_jobs
-from flashtex.client.model_files import MODEL_FILES, check_workflow, combo_options, format_problems
+from flashtex.client.model_files import MODEL_FILES, check_workflow, format_problems
 from flashtex.client.names import job_id, output_names, upload_name
-from flashtex.client.workflow import WorkflowError, check_api_workflow, patch_workflow
+from flashtex.client.node_defs import normalise_input
+from flashtex.client.workflow import WorkflowError, check_batch_workflow, patch_workflow
 
 
 def graph() -> dict:
@@ -198,11 +199,11 @@ def test_patch_errors_when_the_job_has_no_target():
 
 def test_workflow_shape_errors():
     with pytest.raises(WorkflowError, match="UI workflow.*Export \\(API\\)"):
-        check_api_workflow({"nodes": [], "links": [], "version": 0.4})
+        check_batch_workflow({"nodes": [], "links": [], "version": 0.4})
     with pytest.raises(WorkflowError, match="lack class_type"):
-        check_api_workflow({"1": {"inputs": {}}})
+        check_batch_workflow({"1": {"inputs": {}}})
     with pytest.raises(WorkflowError, match="no FlashTexExportGLB"):
-        check_api_workflow({"1": {"class_type": "FlashTexLoadMesh", "inputs": {}}})
+        check_batch_workflow({"1": {"class_type": "FlashTexLoadMesh", "inputs": {}}})
 
 
 # -- ids and names --------------------------------------------------------------------------------
@@ -318,7 +319,7 @@ def test_model_check_reports_every_missing_file_with_folder_and_source():
     )
     assert "'+Q' is not one of the server's options" in text
     assert "NoSuchNode, which ComfyUI at http://127.0.0.1:8188 does not have" in text
-    assert combo_options(["INT", {"min": 0}]) is None
+    assert normalise_input("x", ["INT", {"min": 0}]).choices is None
     assert all(entry.repo and entry.files and entry.folder for entry in MODEL_FILES.values())
 
 

@@ -10,10 +10,10 @@ from flashtex.client.model_files import (
     ModelFile,
     WorkflowProblem,
     check_workflow,
-    combo_options,
     format_problems,
     published,
 )
+from flashtex.client.node_defs import normalise_input
 from flashtex.core.paths import list_files
 
 SERVER = "http://127.0.0.1:8188"
@@ -216,8 +216,11 @@ def test_the_table_is_consistent():
 
 
 def test_combo_options_of_both_spec_styles():
-    assert combo_options([["a", "b"], {"default": "a"}]) == ["a", "b"]
-    assert combo_options(("COMBO", {"options": ("x",)})) == ["x"]
+    def combo_options(spec):
+        return normalise_input("x", spec).choices
+
+    assert combo_options([["a", "b"], {"default": "a"}]) == ("a", "b")
+    assert combo_options(("COMBO", {"options": ("x",)})) == ("x",)
     assert combo_options(["COMBO", {}]) is None
     assert combo_options(["INT", {"min": 0}]) is None
     assert combo_options([]) is None and combo_options(None) is None
