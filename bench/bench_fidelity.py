@@ -44,7 +44,7 @@ from flashtex.render.gbuffer import (
     shade_surface,
     surface,
 )
-from flashtex.stage2.config import SPECULAR_MODELS, OptimizeConfig, auto_pixel_fraction
+from flashtex.stage2.config import SPECULAR_MODELS, OptimizeConfig, compose_recipe
 from flashtex.stage2.loop import optimize_field
 from flashtex.stage2.reconstruction import ReconstructionTerm
 from flashtex.stage2.regularisers import AlbedoSmoothnessTerm
@@ -127,9 +127,7 @@ def main() -> None:
             d.pixel_jitter if args.pixel_jitter is None else args.pixel_jitter,
             args.seed,
             d.lambda_fill if args.fill is None else args.fill,
-            auto_pixel_fraction("cpu", args.resolution)
-            if args.pixel_fraction is None
-            else args.pixel_fraction,
+            compose_recipe("cpu", resolution=args.resolution, pixel_fraction=args.pixel_fraction).fraction,
             args.specular,
             args.ranges,
         )

@@ -3,7 +3,7 @@
 The big model families paint 1024^2 views (a 2048^2 sheet); the target is that stage 2 there costs
 at most 2.5x what 4 x 512^2 costs. Both runs are the reference-images workflow's fit (exact views
 of a striped vase under the studio light, no orbit jitter, the CPU's share of the pixels a step,
-``auto_pixel_fraction``), interleaved run by run so the machine's drift hits both; it reports the
+the recipe's ``compose_recipe``), interleaved run by run so the machine's drift hits both; it reports the
 median seconds per run and the ratio, and the reconstruction PSNR at the reference views.
 
     .venv/bin/python bench/bench_view_size.py [--iterations 40] [--runs 3]
@@ -25,7 +25,7 @@ from flashtex.light.builtin import default_light  # noqa: E402
 from flashtex.mesh.vase import vase_mesh  # noqa: E402
 from flashtex.render.cameras import canonical_cameras  # noqa: E402
 from flashtex.render.gbuffer import RenderMesh, render_views  # noqa: E402
-from flashtex.stage2.config import OptimizeConfig, auto_pixel_fraction  # noqa: E402
+from flashtex.stage2.config import compose_recipe  # noqa: E402
 from flashtex.stage2.train import train_texture  # noqa: E402
 from flashtex.texture.bake import ensure_uv  # noqa: E402
 from flashtex.texture.hashgrid import HashGridConfig, HashGridField  # noqa: E402
@@ -36,12 +36,10 @@ def one_run(
     mesh: RenderMesh, refs: torch.Tensor, resolution: int, iterations: int, fraction: float | None = None
 ) -> tuple[float, float]:
     """(seconds, PSNR of the fit's render against the references in dB); ``fraction`` of the pixels
-    a step (default: the CPU's own, ``auto_pixel_fraction``)."""
+    a step (default: the CPU's own, as the recipe composes it)."""
     cams, light = canonical_cameras(), default_light()
-    if fraction is None:
-        fraction = auto_pixel_fraction(torch.device("cpu"), resolution)
-    config = OptimizeConfig(
-        iterations=iterations, resolution=resolution, seed=0, jitter_deg=0.0, pixel_fraction=fraction
+    config = compose_recipe(
+        "cpu", iterations=iterations, resolution=resolution, seed=0, jitter_deg=0.0, pixel_fraction=fraction
     )
     start = time.perf_counter()
     result = train_texture(mesh, HashGridField(HashGridConfig(seed=0)), refs, cams, light, config)

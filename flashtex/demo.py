@@ -20,7 +20,7 @@ from .mesh.vase import vase_mesh
 from .render.cameras import canonical_cameras
 from .render.gbuffer import RenderMesh, material_from_maps, render_views, shade_surface, surface
 from .render.turntable import render_turntable
-from .stage2.config import OptimizeConfig, auto_pixel_fraction
+from .stage2.config import compose_recipe
 from .stage2.train import train_texture
 from .texture.bake import BakedMesh, bake_field, ensure_uv
 from .texture.gltf import write_glb
@@ -56,10 +56,7 @@ def run_demo(
     )
     # The views are exact renders, so no orbit jitter (as the reference-images workflow has it):
     # the cameras move only within the pixel, whose visibility a run rasterises once.
-    config = OptimizeConfig(
-        iterations=iterations, resolution=resolution, seed=seed, jitter_deg=0.0,
-        pixel_fraction=auto_pixel_fraction(device, resolution),
-    )  # fmt: skip
+    config = compose_recipe(device, iterations=iterations, resolution=resolution, seed=seed, jitter_deg=0.0)
     field = HashGridField(HashGridConfig(seed=seed))
 
     def on_step(step: int, total: int, preview) -> None:

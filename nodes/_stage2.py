@@ -10,8 +10,7 @@ from dataclasses import dataclass, field
 import torch
 
 from ..flashtex.core.budget import occlusion_bytes, train_bytes
-from ..flashtex.stage2.config import OptimizeConfig, auto_pixel_fraction
-from ..flashtex.stage2.schedule import Schedule
+from ..flashtex.stage2.config import compose_recipe
 from ..flashtex.stage2.sds import SDSConfig
 from ..flashtex.stage2.train import train_texture
 from ..flashtex.texture.bake import ensure_uv
@@ -19,19 +18,13 @@ from ._common import keep_device, progress, work_device
 from ._guidance import ComfyGuidance, SDSControl, check_servable, view_conditionings
 from ._inputs import check_memory
 
-WARMUP = Schedule().warmup  # reconstruction-only steps first (official code: 50)
-# Stage2Settings' pixels_per_step: the share of the reference views' pixels a step shades, None
-# for the device's own (auto_pixel_fraction).
-PIXELS_PER_STEP = {"auto": None, "all": 1.0, "half": 0.5, "quarter": 0.25, "eighth": 0.125}
-
 
 @dataclass(frozen=True)
 class Stage2Settings:
-    """FlashTex Stage2Settings' output: :class:`OptimizeConfig` fields to set, and the warm-up."""
+    """FlashTex Stage2Settings' output: :class:`OptimizeConfig` fields to set (the warm-up and the
+    pixels a step among them; ``pixel_fraction`` None: the device's own)."""
 
     config: dict = field(default_factory=dict)
-    warmup: int = WARMUP
-    pixel_fraction: float | None = None  # None: auto_pixel_fraction of the device the run is on
 
 
 @dataclass(frozen=True)
@@ -43,18 +36,18 @@ class SDSGuidanceRecipe:
     positive: list | dict  # CONDITIONING, or view name -> CONDITIONING (view prompts)
     negative: list
     vae: object
-    cfg: float
     control: SDSControl | None
     sds: SDSConfig
 
     def build(self) -> ComfyGuidance:
-        return ComfyGuidance(self.model, self.positive, self.negative, self.vae, self.cfg, self.control)
+        return ComfyGuidance(self.model, self.positive, self.negative, self.vae, self.sds.cfg, self.control)
 
 
 def guidance_recipe(
-    model, positive, negative, vae, control: SDSControl | None, cfg: float, views: dict | None = None, **knobs
+    model, positive, negative, vae, control: SDSControl | None, views: dict | None = None, **knobs
 ) -> SDSGuidanceRecipe:
-    """The recipe of the connected model's SDS guidance; ``knobs`` are :class:`SDSConfig` fields.
+    """The recipe of the connected model's SDS guidance; ``knobs`` are :class:`SDSConfig` fields
+    (``cfg`` among them).
     ``views``: CONDITIONING per view name; default: the view prompts FlashTex TextEncode put in
     ``positive``, else ``positive`` for every view.
 
@@ -72,7 +65,7 @@ def guidance_recipe(
     mode = control.mode if control is not None else None
     sds = SDSConfig.for_condition(mode, view_prompts=isinstance(positives, dict), **knobs)
     sds.validate()
-    return SDSGuidanceRecipe(model, positives, negative, vae, float(cfg), control, sds)
+    return SDSGuidanceRecipe(model, positives, negative, vae, control, sds)
 
 
 def run_stage2(
@@ -97,12 +90,8 @@ def run_stage2(
     # ComfyUI runs nodes in inference mode; the inputs' tensors are inference tensors, which
     # autograd refuses. Copies made with inference mode off are ordinary tensors.
     with torch.inference_mode(False), torch.enable_grad(), work_device() as device:
-        fraction = settings.pixel_fraction or auto_pixel_fraction(device, resolution)
-        config = OptimizeConfig(
-            **{**settings.config, "iterations": iterations, "resolution": resolution, "seed": seed},
-            pixel_fraction=fraction,
-        )
-        config.validate()
+        run = {"iterations": iterations, "resolution": resolution, "seed": seed}
+        config = compose_recipe(device, **{**settings.config, **run})
         rendered = len(reference_views) + (guidance.sds.batch_size if guidance is not None else 0)
         need = train_bytes(rendered, resolution)
         if config.occlusion:
@@ -110,12 +99,10 @@ def run_stage2(
         task = f"training on {rendered} views at {resolution}x{resolution}"
         check_memory(device, task, need, 0, "resolution or batch_size")
         uv_mesh = ensure_uv(mesh, "auto", 2048)
-        plan = (
-            f"SDS after {settings.warmup} warm-up steps" if guidance is not None else "reference views only"
-        )
+        plan = f"SDS after {config.warmup} warm-up steps" if guidance is not None else "reference views only"
         logging.info(
             f"{node}: {iterations} iterations at {resolution}^2 on {device}, {plan}, "
-            f"{fraction:.0%} of the reference pixels a step"
+            f"{config.fraction:.0%} of the reference pixels a step"
         )
         result = train_texture(
             uv_mesh,
@@ -124,7 +111,6 @@ def run_stage2(
             cameras=copy.deepcopy(views),
             light=copy.deepcopy(light),
             config=config,
-            warmup=settings.warmup,
             guidance=None if guidance is None else guidance.build(),
             sds=None if guidance is None else guidance.sds,
             device=device,

@@ -42,10 +42,9 @@ class LoadReferenceViews(io.ComfyNode):
                     "sheet",
                     options=[SAMPLE, BUILT_IN, *list_files(root, IMAGE_EXTENSIONS)],
                     default=SAMPLE,
-                    upload=io.UploadType.image,
-                    image_folder=io.FolderType.input,
-                    tooltip="A PNG/JPEG/WebP sheet in input/ (alpha = mask); the built-in vase views; or "
-                    "none: use sample_views.",
+                    upload=io.UploadType.model,  # the pack's own button (web/flashtex.js): into input/3d
+                    tooltip="A PNG/JPEG/WebP sheet in input/ (alpha = mask; the button below uploads one); "
+                    "the built-in vase views; or none: use sample_views.",
                 ),
                 io.Int.Input("rows", default=2, min=1, max=8, tooltip="Rows of views in the sheet."),
                 io.Int.Input("cols", default=2, min=1, max=8, tooltip="Columns of views in the sheet."),

@@ -6,12 +6,14 @@ from __future__ import annotations
 from comfy_api.latest import io
 
 from ..flashtex.stage2.config import OptimizeConfig
-from ._common import CATEGORY, LIGHT, MESH, SDS_GUIDANCE, STAGE2_SETTINGS, TEXTURE, VIEWS, node_errors
+from ._common import CATEGORY, MESH, SDS_GUIDANCE, STAGE2_SETTINGS, TEXTURE, node_errors
 from ._inputs import finite_numbers
+from ._settings import setting_inputs
 from ._stage2 import run_stage2
+from ._stage2_inputs import camera_sockets, stage2_sockets
 
 NAME = "FlashTex SDSOptimize"
-D = OptimizeConfig()
+RUN_SETTINGS = ("iterations", "resolution", "seed")
 
 
 class SDSOptimize(io.ComfyNode):
@@ -26,44 +28,19 @@ class SDSOptimize(io.ComfyNode):
             "distillation. settings holds the rest (Stage2Settings). The mesh output carries the UVs the "
             "bump was trained on: wire it into BakeUV.",
             inputs=[
-                MESH.Input("mesh", tooltip="From LoadMesh."),
-                TEXTURE.Input(
-                    "texture", tooltip="From HashGridTexture (a copy is trained; it is unchanged)."
-                ),
-                io.Image.Input(
-                    "reference_views",
-                    tooltip="One image per view (LoadReferenceViews; GridSplit a sheet).",
-                ),
+                *stage2_sockets(),
                 io.Mask.Input(
                     "reference_masks",
                     optional=True,
                     tooltip="1 where a view shows the object (LoadReferenceViews' masks); none: every pixel "
                     "the mesh covers counts.",
                 ),
-                VIEWS.Input("views", optional=True, tooltip="The views' cameras (default: FlashTex's 4)."),
-                LIGHT.Input("light", optional=True, tooltip="The views' light (default: built-in studio)."),
+                *camera_sockets(),
                 SDS_GUIDANCE.Input("guidance", optional=True, tooltip="From SDSGuidance; none: views only."),
                 STAGE2_SETTINGS.Input(
                     "settings", optional=True, tooltip="From Stage2Settings; none: defaults."
                 ),
-                io.Int.Input(
-                    "iterations", default=D.iterations, min=1, max=10000, tooltip="Steps (paper: 400)."
-                ),
-                io.Int.Input(
-                    "resolution",
-                    default=D.resolution,
-                    min=64,
-                    max=2048,
-                    step=64,
-                    tooltip="Render size per view while training (paper: 512).",
-                ),
-                io.Int.Input(
-                    "seed",
-                    default=0,
-                    min=0,
-                    max=2**31 - 1,
-                    tooltip="Seeds views, light turns and noise: the same seed gives the same result on CPU.",
-                ),
+                *setting_inputs(OptimizeConfig, RUN_SETTINGS),
             ],
             outputs=[
                 TEXTURE.Output("trained_texture", display_name="trained_texture"),

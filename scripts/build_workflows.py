@@ -100,7 +100,7 @@ SDS_TIMES = (
 )
 SETTINGS_NOTE = (
     "SDSOptimize shows only iterations, resolution and seed: the SDS knobs are on **SDSGuidance**, the loss "
-    "weights, jitters, fill, occlusion and warm-up on **Stage2Settings**."
+    "weights, jitters, fill, occlusion, pixels a step, the specular and warm-up on **Stage2Settings**."
 )
 
 # Parts of the text-to-texture graphs, by node id.

@@ -1,5 +1,6 @@
-// FlashTex's frontend extension: upload buttons on LoadMesh (meshes and their sidecar files) and
-// EnvironmentLight (.hdr / .exr), and a mesh file dropped on the canvas becomes a LoadMesh node.
+// FlashTex's frontend extension: upload buttons on LoadMesh (meshes and their sidecar files),
+// EnvironmentLight (.hdr / .exr) and LoadReferenceViews (a sheet of views, a camera rig), and a
+// mesh file dropped on the canvas becomes a LoadMesh node.
 // Plain JavaScript, nothing to build. Files go through ComfyUI's own POST /upload/image into
 // input/3d/ (the server refuses paths that leave the folder); LoadMesh checks size and face limits
 // when it runs.
@@ -10,11 +11,18 @@ const MESH = [".glb", ".gltf", ".obj", ".ply", ".stl"];
 // What a .gltf or .obj may refer to by name: uploaded beside it, under the same names.
 const SIDECARS = [".bin", ".mtl", ".png", ".jpg", ".jpeg", ".webp", ".ktx2"];
 const HDR = [".hdr", ".exr"];
+const IMAGES = [".png", ".jpg", ".jpeg", ".webp"];
+const RIGS = [".json", ".glb", ".gltf"];
 const SUBFOLDER = "3d";
 
+// Per node type, one button per file widget.
 const UPLOADERS = {
-  FlashTexLoadMesh: { widget: "mesh_file", label: "upload mesh", accept: [...MESH, ...SIDECARS], main: MESH },
-  FlashTexEnvironmentLight: { widget: "environment", label: "upload environment", accept: HDR, main: HDR },
+  FlashTexLoadMesh: [{ widget: "mesh_file", label: "upload mesh", accept: [...MESH, ...SIDECARS], main: MESH }],
+  FlashTexEnvironmentLight: [{ widget: "environment", label: "upload environment", accept: HDR, main: HDR }],
+  FlashTexLoadReferenceViews: [
+    { widget: "sheet", label: "upload sheet", accept: IMAGES, main: IMAGES },
+    { widget: "rig", label: "upload rig", accept: [...RIGS, ".bin"], main: RIGS },
+  ],
 };
 
 const ext = (name) => name.slice(name.lastIndexOf(".")).toLowerCase();
@@ -44,9 +52,10 @@ async function refreshOptions(node, widgetName) {
   return widget;
 }
 
-// Upload ``files`` for ``node`` and select the first main file (a mesh, or an environment).
-async function uploadTo(node, files) {
-  const cfg = UPLOADERS[node.type];
+// Upload ``files`` for ``node`` and select the first main file (a mesh, an environment, a sheet
+// or a rig) in the widget of the node's ``which``-th uploader.
+async function uploadTo(node, files, which = 0) {
+  const cfg = UPLOADERS[node.comfyClass || node.type][which];
   const accepted = files.filter((f) => cfg.accept.includes(ext(f.name)));
   const main = accepted.filter((f) => cfg.main.includes(ext(f.name)));
   if (!main.length) {
@@ -91,15 +100,16 @@ function pickFiles(accept) {
 app.registerExtension({
   name: "FlashTex.Upload",
   nodeCreated(node) {
-    const cfg = UPLOADERS[node.comfyClass || node.type];
-    if (!cfg || node.widgets?.some((w) => w.name === cfg.label)) return;
-    const pick = async () => {
-      const files = await pickFiles(cfg.accept);
-      if (files.length) await uploadTo(node, files).catch(report);
-    };
-    // Not a value: neither saved in widgets_values nor sent to the server.
-    const button = node.addWidget("button", cfg.label, null, pick, { serialize: false });
-    button.serialize = false;
+    (UPLOADERS[node.comfyClass || node.type] || []).forEach((cfg, which) => {
+      if (node.widgets?.some((w) => w.name === cfg.label)) return;
+      const pick = async () => {
+        const files = await pickFiles(cfg.accept);
+        if (files.length) await uploadTo(node, files, which).catch(report);
+      };
+      // Not a value: neither saved in widgets_values nor sent to the server.
+      const button = node.addWidget("button", cfg.label, null, pick, { serialize: false });
+      button.serialize = false;
+    });
   },
   async setup() {
     // A mesh dropped on the canvas: a LoadMesh node holding it, where it was dropped. Other

@@ -1,6 +1,7 @@
 """The bottom layer: what every other layer of :mod:`flashtex` uses, importing nothing of it.
 
 * :mod:`~flashtex.core.checks`: argument checks with messages that name what came.
+* :mod:`~flashtex.core.settings`: settings declared once, with their range, tooltip and paper value.
 * :mod:`~flashtex.core.devices`: device names as tensors report them.
 * :mod:`~flashtex.core.draws`: the small random draws of a run, from one CPU generator.
 * :mod:`~flashtex.core.color`: the sRGB transfer function.

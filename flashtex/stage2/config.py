@@ -2,78 +2,160 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
+
+from ..core.settings import check_settings, setting
 
 SPECULAR_MODELS = ("split_sum", "sampled")
 
 
+# Stage2Settings' pixels_per_step: the share of the reference views' pixels a step shades, None
+# for the device's own (auto_pixel_fraction).
+PIXELS_PER_STEP = {"auto": None, "all": 1.0, "half": 0.5, "quarter": 0.25, "eighth": 0.125}
+RASTER_BACKENDS = ("auto", "nvdiffrast", "embree", "torch")  # flashtex.render.raster.BACKENDS
+
+
 @dataclass(frozen=True)
 class OptimizeConfig:
-    """Settings of a run: the loop's own (iterations, lr, resolution, seed, backend, the shared
-    draw's reg_points / reg_offset) and the terms' (weights, jitters, occlusion), which
-    :func:`~flashtex.stage2.train.train_texture` hands each term (``ReconstructionTerm.from_config``):
-    no term reads them from the step. Defaults are the paper's / the official code's
-    (docs/design.md)."""
+    """The recipe of a stage-2 run: the loop's settings (iterations, lr, resolution, seed, warm-up,
+    backend, the shared draw's reg_points / reg_offset) and each term's (``term`` in a field's
+    :class:`~flashtex.core.settings.Spec`: the reconstruction's weight, jitters, occlusion,
+    pixels a step and specular; the regulariser's, the priors' and the fill's weights), which
+    :func:`~flashtex.stage2.train.train_texture` hands each term (``ReconstructionTerm.from_config``).
+    Every field is declared once, with its default, range, tooltip and the paper's value
+    (:func:`~flashtex.core.settings.setting`); the nodes build their inputs from those
+    declarations and :meth:`validate` checks them all. :func:`compose_recipe` fills in what
+    depends on the device. Defaults are the paper's / the official code's (docs/design.md)."""
 
-    iterations: int = 400
-    lr: float = 0.01
-    resolution: int = 512
+    iterations: int = setting(400, low=1, high=10000, paper=400, tooltip="Steps (paper: 400).")
+    lr: float = setting(
+        0.01, low=0.0, low_open=True, high=1.0, paper=0.01, widget={"min": 1e-5, "step": 0.001},
+        tooltip="Adam learning rate (paper: 0.01).",
+    )  # fmt: skip
+    resolution: int = setting(
+        512, low=16, high=2048, paper=512, widget={"min": 64, "step": 64},
+        tooltip="Render size per view while training (paper: 512).",
+    )  # fmt: skip
     # Orbit jitter absorbs the misalignment of generated views; pixel jitter (a shift within the
     # pixel, in pixels) fits each pixel's whole area, as cameras and renderers record it. Without
     # either, the field is only ever seen at the same pixel centres and is free between them.
-    jitter_deg: float = 1.0
-    pixel_jitter: float = 1.0
-    lambda_recon: float = 1000.0
-    ssim_weight: float = 0.2
-    lambda_reg: float = 10.0
+    jitter_deg: float = setting(
+        1.0, low=0.0, high=10.0, term="recon", widget={"step": 0.1},
+        tooltip="Random orbit of the reference cameras, degrees: absorbs generated views' misalignment; "
+        "0 for exact renders or photos at the views.",
+    )  # fmt: skip
+    pixel_jitter: float = setting(
+        1.0, low=0.0, high=4.0, term="recon", widget={"step": 0.1},
+        tooltip="Random shift within each pixel, pixels: fits each whole pixel, not its centre.",
+    )  # fmt: skip
+    lambda_recon: float = setting(
+        1000.0, low=0.0, high=1e5, paper=1000.0, term="recon",
+        tooltip="Weight of the reference-view loss (paper: 1000).",
+    )  # fmt: skip
+    ssim_weight: float = setting(0.2, low=0.0, high=10.0, term="recon", tooltip="SSIM's share of that loss.")
+    lambda_reg: float = setting(
+        10.0, low=0.0, high=1e5, paper=10.0, term="reg",
+        tooltip="Weight of the albedo smoothness regulariser (paper: 10).",
+    )  # fmt: skip
     # Material priors (flashtex.stage2.priors): what one light cannot decide. Weights chosen
     # by the Blender benchmark (docs/benchmarks.md, "Fidelity against Blender"): they took a dielectric's
     # recovered metallic from 0.25 to 0.03 and raised held-out PSNR on every asset.
-    lambda_metallic_binary: float = 10.0
-    lambda_roughness_smooth: float = 100.0
-    lambda_bump: float = 10.0
+    lambda_metallic_binary: float = setting(
+        10.0,
+        low=0.0,
+        high=1e4,
+        term="priors",
+        tooltip="Pulls metallic to 0 or 1 (dark paint or dull metal?).",
+    )
+    lambda_roughness_smooth: float = setting(
+        100.0, low=0.0, high=1e4, term="priors", tooltip="Keeps roughness smooth over the surface."
+    )
+    lambda_bump: float = setting(
+        10.0, low=0.0, high=1e4, term="priors",
+        tooltip="Keeps the normal map flat where the references ask for no relief.",
+    )  # fmt: skip
     # Fill of the surface no reference view sees, from the nearest seen surface
     # (flashtex.stage2.fill): without it, a reference-only run leaves those parts as its hash grid has
     # them. With SDS it runs in the warm-up only: then SDS paints them.
-    lambda_fill: float = 10.0
+    lambda_fill: float = setting(
+        10.0, low=0.0, high=1e4, term="fill",
+        tooltip="Paints what no reference view sees like the nearest surface a view sees; with SDS only in "
+        "the warm-up (then SDS paints it). 0: leave it as the field starts.",
+    )  # fmt: skip
     # Shadows in the reconstruction's forward model (flashtex.render.occlusion): for references from a
     # path tracer or photos, whose shadows would otherwise be painted into the albedo. Off by
     # default: LightControlNet's images follow its conditioning, which has none.
-    occlusion: bool = False
+    occlusion: bool = setting(
+        False, term="recon",
+        tooltip="Shadows in the reconstruction: on for path-traced or photographed references, so their "
+        "contact shadows stay out of the albedo; off for LightControlNet's sheets.",
+    )  # fmt: skip
     # The share of the reference views' pixels a reconstruction step shades, in random tiles
     # (flashtex.stage2.pixel_tiles): 1 shades every pixel. Below 1 a step costs about that share,
-    # which is what makes a CPU run fast; on a GPU every pixel costs little (auto_pixel_fraction).
-    pixel_fraction: float = 1.0
+    # which is what makes a CPU run fast; on a GPU every pixel costs little. None: the device's
+    # own (auto_pixel_fraction), filled in by compose_recipe.
+    pixel_fraction: float | None = setting(
+        None, low=0.0, low_open=True, high=1.0, term="recon", ui_choices=PIXELS_PER_STEP,
+        ui_name="pixels_per_step",
+        tooltip="Share of the reference views' pixels a step shades, in random tiles (every pixel is "
+        "fitted over the run). auto: on the CPU a quarter up to 512^2 (a step then costs about a quarter), "
+        "less for larger views (1024^2: an eighth); all on a GPU, where every pixel costs little.",
+    )  # fmt: skip
     # The reconstruction's specular (flashtex.render.sampled_specular): "split_sum", one lookup of
     # the sky along the mirror direction, or "sampled", which also finds the mesh in the way of
     # each pixel's lobe by specular_samples samples a step and lights those directions with what
     # the reference views see there: the reflections of one part in another, which metals show.
-    specular: str = "split_sum"
-    specular_samples: int = 8  # in two independent halves (the reconstruction's unbiased L2)
-    reg_offset: float = 0.01
-    reg_points: int = 16384
-    seed: int = 0
-    backend: str = "auto"
+    specular: str = setting(
+        "split_sum", choices=SPECULAR_MODELS, term="recon",
+        tooltip="The reconstruction's specular. split_sum: the sky along the mirror direction. sampled "
+        "(experimental): also the parts of the mesh each pixel's reflection sees, lit as the reference views "
+        "show them; it renders metal next to other parts closer to a path tracer, but fits metals worse so "
+        "far (docs/benchmarks.md, Metals).",
+    )  # fmt: skip
+    specular_samples: int = setting(
+        8, low=1, high=64, term="recon", tooltip="Lobe samples a pixel a step, in two independent halves."
+    )
+    reg_offset: float = setting(
+        0.01, low=1e-5, high=1.0, tooltip="The regulariser's 3D offset (normalised units)."
+    )
+    reg_points: int = setting(
+        16384, low=1, high=1 << 22, tooltip="Surface points the regularisers draw a step."
+    )
+    seed: int = setting(
+        0, low=0, high=2**31 - 1,
+        tooltip="Seeds views, light turns and noise: the same seed gives the same result on CPU.",
+    )  # fmt: skip
+    backend: str = setting("auto", choices=RASTER_BACKENDS, tooltip="The rasteriser.")
+    warmup: int = setting(
+        50, low=0, high=10000, paper=50, tooltip="Reconstruction-only steps before SDS (official code: 50)."
+    )
 
     def validate(self) -> None:
-        if self.iterations < 1:
-            raise ValueError(f"iterations must be >= 1. Got {self.iterations}")
-        if not 16 <= self.resolution <= 2048:
-            raise ValueError(f"resolution must be in [16, 2048]. Got {self.resolution}")
-        if self.lr <= 0:
-            raise ValueError(f"lr must be > 0. Got {self.lr}")
-        if not self.lambda_fill >= 0:
-            raise ValueError(f"lambda_fill must be >= 0. Got {self.lambda_fill}")
-        if not 0 < self.pixel_fraction <= 1:
-            raise ValueError(f"pixel_fraction must be in (0, 1]. Got {self.pixel_fraction}")
-        if self.specular not in SPECULAR_MODELS:
-            raise ValueError(f"specular must be one of {list(SPECULAR_MODELS)}. Got {self.specular!r}")
-        if not 1 <= self.specular_samples <= 64:
-            raise ValueError(f"specular_samples must be in [1, 64]. Got {self.specular_samples}")
-        if not 0 <= self.pixel_jitter <= 4:
-            raise ValueError(f"pixel_jitter must be in [0, 4] pixels. Got {self.pixel_jitter}")
+        """Raise ValueError for the first field outside its declared range or choices."""
+        check_settings(self)
+
+    @property
+    def fraction(self) -> float:
+        """The share of pixels a step shades (1 where :func:`compose_recipe` has not filled it in)."""
+        return 1.0 if self.pixel_fraction is None else self.pixel_fraction
+
+
+def compose_recipe(device: torch.device | str, **settings) -> OptimizeConfig:
+    """The run's recipe: :class:`OptimizeConfig` of ``settings`` (field values; unknown names are
+    an error) with what depends on the device filled in (``pixel_fraction`` None:
+    :func:`auto_pixel_fraction`), checked. The demo, the nodes and the benches all call this.
+
+    Example:
+        >>> compose_recipe("cpu", resolution=1024).pixel_fraction
+        0.125
+    """
+    config = OptimizeConfig(**settings)
+    if config.pixel_fraction is None:
+        config = replace(config, pixel_fraction=auto_pixel_fraction(device, config.resolution))
+    config.validate()
+    return config
 
 
 CPU_QUARTER_UP_TO = 512  # views up to this size shade a quarter of their pixels a step on the CPU

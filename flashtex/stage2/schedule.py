@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+from .config import OptimizeConfig
+
 # What a term is to the schedule: reconstruction, score distillation, a regulariser (every step)
 # or the fill of what no reference sees.
 TermKind = Literal["recon", "sds", "reg", "fill"]
@@ -20,7 +22,7 @@ class Schedule:
     warm-up: after it, SDS paints those parts, from the warm-up's fill as its start.
     """
 
-    warmup: int = 50
+    warmup: int = OptimizeConfig.warmup
     alternate: bool = False
 
     def __post_init__(self) -> None:

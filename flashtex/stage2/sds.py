@@ -37,6 +37,7 @@ import torch.nn.functional as F
 from ..core import draws
 from ..core.checks import check_choice
 from ..core.color import linear_to_display
+from ..core.settings import check_settings, setting
 from ..render.cameras import Cameras, canonical_cameras, sample_cameras
 from ..render.condition import CONDITION_MODES, condition_image
 from ..render.gbuffer import surface
@@ -109,15 +110,39 @@ class SDSConfig:
         canonical_every: every n-th SDS step uses the canonical views (4: a quarter of them).
     """
 
-    lambda_sds: float = 1.0
-    batch_size: int = 4
-    t_max: float = 0.1
-    t_min: float = 0.02
-    grad_clip: float = 0.1
-    control_strength_start: float = 1.0
-    control_strength_end: float = 0.0
-    canonical_every: int = 4
-    elevation_std_deg: float = 15.0
+    cfg: float = setting(
+        50.0, low=1.0, high=200.0, paper=50.0, term="sds", widget={"step": 0.5},
+        tooltip="SDS guidance scale (paper: 50); 1 for guidance-distilled models (FLUX.1 [dev]: set "
+        "FluxGuidance).",
+    )  # fmt: skip
+    lambda_sds: float = setting(1.0, low=0.0, high=1e4, term="sds", tooltip="Weight of the SDS loss.")
+    t_max: float = setting(
+        0.1, low=0.001, high=0.999, paper=0.1, term="sds", widget={"step": 0.001},
+        tooltip="Noise at the first SDS step (time on SD1.5's schedule; paper: 0.1).",
+    )  # fmt: skip
+    t_min: float = setting(
+        0.02, low=0.001, high=0.999, paper=0.02, term="sds", widget={"step": 0.001},
+        tooltip="Noise at the last step (paper: 0.02).",
+    )  # fmt: skip
+    grad_clip: float = setting(
+        0.1, low=0.0, high=10.0, paper=0.1, term="sds", widget={"step": 0.01},
+        tooltip="Elementwise bound of the SDS gradient on the latents (paper: 0.1); 0: none.",
+    )  # fmt: skip
+    control_strength_start: float = setting(
+        1.0, low=0.0, high=2.0, paper=1.0, term="sds", widget={"step": 0.01},
+        tooltip="ControlNet strength at the first SDS step; it falls linearly to the end value.",
+    )  # fmt: skip
+    control_strength_end: float = setting(
+        0.0, low=0.0, high=2.0, paper=0.0, term="sds", widget={"step": 0.01},
+        tooltip="ControlNet strength at the last SDS step (paper: 0).",
+    )  # fmt: skip
+    batch_size: int = setting(4, low=1, high=16, paper=4, term="sds", tooltip="Views per SDS step.")
+    canonical_every: int = setting(
+        4, low=0, high=1000, term="sds", tooltip="Every n-th SDS step takes the canonical views (0: never)."
+    )
+    elevation_std_deg: float = setting(
+        15.0, low=0.0, high=90.0, term="sds", tooltip="Spread of the random views' elevation, degrees."
+    )
     distance_range: tuple[float, float] = (4.0, 5.0)
     fov_range_deg: tuple[float, float] = (20.0, 30.0)
     condition_mode: str | None = "light"
@@ -131,14 +156,10 @@ class SDSConfig:
         return SDSConfig(condition_mode=condition_mode, shading=shading_for(condition_mode), **settings)
 
     def validate(self) -> None:
-        if not 0.0 < self.t_min <= self.t_max < 1.0:
-            raise ValueError(f"need 0 < t_min <= t_max < 1. Got t_min={self.t_min}, t_max={self.t_max}")
-        if self.batch_size < 1:
-            raise ValueError(f"batch_size must be >= 1. Got {self.batch_size}")
-        if self.grad_clip < 0:
-            raise ValueError(f"grad_clip must be >= 0 (0 turns clipping off). Got {self.grad_clip}")
-        if self.canonical_every < 0:
-            raise ValueError(f"canonical_every must be >= 0 (0: never). Got {self.canonical_every}")
+        """Raise ValueError for a field outside its declared range, or ``t_min`` above ``t_max``."""
+        check_settings(self)
+        if not self.t_min <= self.t_max:
+            raise ValueError(f"need t_min <= t_max. Got t_min={self.t_min}, t_max={self.t_max}")
         if self.condition_mode is not None:
             check_choice("condition_mode", self.condition_mode, CONDITION_MODES)
         check_choice("shading", self.shading, SHADINGS)

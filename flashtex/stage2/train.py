@@ -14,6 +14,7 @@ in [0, 1], one per camera of ``cameras``; previews (H, W, 3) float32 display sRG
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import asdict
 
 import torch
 
@@ -22,7 +23,7 @@ from ..light.prefiltered import EnvironmentLight
 from ..mesh.triangle_mesh import Mesh
 from ..render.cameras import Cameras, canonical_cameras
 from ..render.gbuffer import RenderMesh
-from .config import OptimizeConfig
+from .config import OptimizeConfig, compose_recipe
 from .fill import UnseenFillTerm
 from .loop import OptimizeResult, optimize_field
 from .priors import prior_terms
@@ -42,7 +43,7 @@ def train_texture(
     cameras: Cameras | None = None,
     light: EnvironmentLight | None = None,
     config: OptimizeConfig | None = None,
-    warmup: int = 50,
+    warmup: int | None = None,
     guidance: Guidance | None = None,
     sds: SDSConfig | None = None,
     device: torch.device | str = "cpu",
@@ -61,8 +62,10 @@ def train_texture(
             with alpha: pixels of alpha below 0.5 show no object and count for nothing.
         cameras: the N cameras of the references (default: FlashTex's canonical four).
         light: the light the references were made under (default: the built-in studio).
-        config: loop settings (iterations, resolution, lr, weights, seed).
-        warmup: reconstruction-only steps before SDS and reconstruction alternate.
+        config: the run's recipe (:class:`OptimizeConfig`: iterations, resolution, lr, weights,
+            seed, warm-up); what depends on the device is filled in here (:func:`compose_recipe`).
+        warmup: overrides ``config.warmup`` (reconstruction-only steps before SDS and
+            reconstruction alternate).
         guidance: the diffusion model (:class:`flashtex.stage2.sds.Guidance`), or None for
             reconstruction only.
         sds: SDS settings (default :class:`SDSConfig`); :meth:`SDSConfig.for_condition` makes
@@ -84,7 +87,8 @@ def train_texture(
     """
     if preview_every < 1:
         raise ValueError(f"preview_every must be >= 1. Got {preview_every}")
-    config = config or OptimizeConfig()
+    config = compose_recipe(device, **{**asdict(config or OptimizeConfig()),
+                                       **({} if warmup is None else {"warmup": warmup})})  # fmt: skip
     cameras = cameras if cameras is not None else canonical_cameras()
     light = (light if light is not None else default_light()).to(device)
     rm = mesh.to(device) if isinstance(mesh, RenderMesh) else RenderMesh.from_mesh(mesh, device)
@@ -99,7 +103,7 @@ def train_texture(
     terms.append(UnseenFillTerm(cameras, config.lambda_fill, masks=masks))
     if guidance is not None:
         terms.append(SDSTerm(guidance, light, sds or SDSConfig(), canonical=cameras))
-    schedule = Schedule(warmup=warmup, alternate=guidance is not None)
+    schedule = Schedule(warmup=config.warmup, alternate=guidance is not None)
     report = None
     if on_step is not None:
 

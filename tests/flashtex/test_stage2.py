@@ -92,7 +92,7 @@ def test_bad_settings_are_refused(scene):
         train_texture(mesh, field(), refs, preview_every=0)
     with pytest.raises(ValueError, match="got 3 reference views for 4 cameras"):
         train_texture(mesh, field(), refs[:3], light=light)
-    with pytest.raises(ValueError, match="warmup must be >= 0"):
+    with pytest.raises(ValueError, match=r"warmup must be in \[0, 10000\]. Got -1"):
         train_texture(mesh, field(), refs, light=light, warmup=-1)
 
 

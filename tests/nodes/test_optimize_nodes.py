@@ -58,7 +58,8 @@ def test_wrong_texture_and_reference_count_are_node_errors(comfy, sphere_file):
         "inputs": {"pattern": "checker", "frequency": 4.0, "roughness": 0.5, "metallic": 0.0, "bump": 0.0},
     }
     result = comfy.run(g)
-    assert "FlashTex SDSOptimize: texture must be a trainable field" in result.error["exception_message"]
+    message = result.error["exception_message"]
+    assert "FlashTex SDSOptimize (legacy): texture must be a trainable field" in message
     g = graph(sphere_file, 2, "flashtex/bad2")
     g["3"]["inputs"].update(rows=1, cols=2)
     result = comfy.run(g)

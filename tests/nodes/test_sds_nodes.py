@@ -110,7 +110,7 @@ def test_model_without_vae_is_a_node_error(comfy, models, ball):
     del g["15"]["inputs"]["vae"]
     result = comfy.run(g)
     assert (
-        "FlashTex SDSOptimize: with a model connected, connect positive, negative and vae"
+        "FlashTex SDSOptimize (legacy): with a model connected, connect positive, negative and vae"
         in (result.error["exception_message"])
     )
 
@@ -142,7 +142,7 @@ def test_controlled_conditioning_without_sds_control_is_a_node_error(comfy, mode
     del g["15"]["inputs"]["sds_control"]
     result = comfy.run(g)
     assert (
-        "FlashTex SDSOptimize: the conditioning carries a ControlNet but sds_control is not connected"
+        "FlashTex SDSOptimize (legacy): the conditioning carries a ControlNet but sds_control is not"
         in (result.error["exception_message"])
     )
 
