@@ -3,8 +3,12 @@
 * :mod:`~flashtex.mesh.triangle_mesh`: :class:`~flashtex.mesh.triangle_mesh.Mesh` and ``MeshError``.
 * :mod:`~flashtex.mesh.header`: face counts read from file headers, before loading.
 * :mod:`~flashtex.mesh.load`: ``load_mesh`` (GLB, glTF, OBJ, PLY, STL) into normalised space.
+* :mod:`~flashtex.mesh.glb`: the GLB container read and written (the one place that knows it).
 * :mod:`~flashtex.mesh.gltf_plain`: any glTF 2.0 (Draco, meshopt, quantized, strips, fans,
-  instancing) checked and rewritten as a plain GLB; one reason per malformed file.
+  instancing) checked and rewritten as a plain GLB; one reason per malformed file. It reads
+  through :mod:`~flashtex.mesh.gltf_doc` (the JSON, with errors naming the JSON path),
+  :mod:`~flashtex.mesh.gltf_buffers` (buffers, views, accessors), :mod:`~flashtex.mesh.gltf_nodes`
+  (the node tree, instancing) and :mod:`~flashtex.mesh.gltf_materials` (images, materials).
 * :mod:`~flashtex.mesh.polygons`, :mod:`~flashtex.mesh.obj_polygons`, :mod:`~flashtex.mesh.ply`:
   OBJ and PLY polygons ear-clipped as the file means them.
 * :mod:`~flashtex.mesh.normalize`, :mod:`~flashtex.mesh.normals`, :mod:`~flashtex.mesh.weld`,

@@ -13,6 +13,8 @@ import os
 import re
 import struct
 
+from .glb import read_glb_json
+
 # The mesh files the pack loads (here, so the torch-free client can name them too).
 MESH_EXTENSIONS = (".glb", ".gltf", ".obj", ".ply", ".stl")
 _CHUNK = 1 << 24
@@ -41,8 +43,8 @@ def count_faces(path: str | os.PathLike) -> int | None:
                 match = _PLY_FACES.search(f.read(1 << 16).split(b"end_header")[0])
                 return int(match.group(1)) if match else None
             if ext == ".glb":
-                magic, _, _, length, kind = struct.unpack("<4sIIII", f.read(20))
-                return _gltf(json.loads(f.read(length))) if magic == b"glTF" and kind == 0x4E4F534A else None
+                doc = read_glb_json(f)
+                return None if doc is None else _gltf(doc)
             if ext == ".gltf":
                 return _gltf(json.load(f))
             if ext == ".obj":

@@ -33,13 +33,13 @@ import json
 import math
 import os
 import re
-import struct
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from ..core.checks import check_shape
+from ..mesh.glb import MAGIC, split_glb
 from .cameras import Cameras
 
 FORMAT = "flashtex-cameras"
@@ -228,13 +228,9 @@ def _rigid(m: np.ndarray, where: str) -> np.ndarray:
 
 def _gltf_json(data: bytes, name: str) -> dict:
     try:
-        if data[:4] == b"glTF":
-            length, kind = struct.unpack_from("<I4s", data, 12)
-            if kind != b"JSON":
-                raise ValueError("the first chunk is not JSON")
-            return json.loads(data[20 : 20 + length].decode("utf-8"))
-        return json.loads(data.decode("utf-8-sig"))
-    except (struct.error, UnicodeDecodeError, ValueError) as exc:
+        text = split_glb(data, name)[0] if data[:4] == MAGIC else data
+        return json.loads(text.decode("utf-8-sig"))
+    except (UnicodeDecodeError, ValueError) as exc:  # MeshError is a ValueError
         raise RigError(f"{name} is not a glTF file: {exc}") from exc
 
 

@@ -15,21 +15,19 @@ What is written, per the glTF 2.0 specification:
 from __future__ import annotations
 
 import io
-import json
 import math
 import os
-import struct
 
 import numpy as np
 
 from ..core.color import linear_to_srgb
+from ..mesh.glb import GlbBuilder
 from ..mesh.normals import mesh_normals
 from ..mesh.tangents import vertex_tangents
 from ..mesh.triangle_mesh import Mesh
 from .bake import BakedMesh
 
 _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
-_FLOAT, _UNSIGNED_INT = 5126, 5125
 _LINEAR, _LINEAR_MIPMAP_LINEAR, _REPEAT = 9729, 9987, 10497
 MAP_KEYS = ("base_color", "metallic_roughness", "normal")
 
@@ -60,56 +58,6 @@ def _png(image: np.ndarray) -> bytes:
     buf = io.BytesIO()
     Image.fromarray(image, "RGB").save(buf, format="PNG", compress_level=4)
     return buf.getvalue()
-
-
-class _GlbWriter:
-    """The binary chunk of a GLB as it is filled (buffer views, accessors) and the file it makes."""
-
-    def __init__(self) -> None:
-        self.chunks: list[bytes] = []
-        self.views: list[dict] = []
-        self.accessors: list[dict] = []
-
-    def add_view(self, data: bytes, target: int | None = None) -> int:
-        offset = sum(len(c) for c in self.chunks)
-        view = {"buffer": 0, "byteOffset": offset, "byteLength": len(data)}
-        if target is not None:
-            view["target"] = target
-        self.chunks.append(data + b"\0" * (-len(data) % 4))
-        self.views.append(view)
-        return len(self.views) - 1
-
-    def add_accessor(
-        self, array: np.ndarray, kind: str, component: int, target: int, bounds: bool = False
-    ) -> int:
-        acc = {
-            "bufferView": self.add_view(array.tobytes(), target),
-            "componentType": component,
-            "count": int(array.shape[0]),
-            "type": kind,
-        }
-        if bounds:
-            acc["min"] = array.min(axis=0).tolist()
-            acc["max"] = array.max(axis=0).tolist()
-        self.accessors.append(acc)
-        return len(self.accessors) - 1
-
-    def glb(self, doc: dict) -> bytes:
-        doc["accessors"], doc["bufferViews"] = self.accessors, self.views
-        binary = b"".join(self.chunks)
-        doc["buffers"] = [{"byteLength": len(binary)}]
-        text = json.dumps(doc, separators=(",", ":")).encode()
-        text += b" " * (-len(text) % 4)
-        total = 12 + 8 + len(text) + 8 + len(binary)
-        return b"".join(
-            [
-                struct.pack("<4sII", b"glTF", 2, total),
-                struct.pack("<I4s", len(text), b"JSON"),
-                text,
-                struct.pack("<I4s", len(binary), b"BIN\0"),
-                binary,
-            ]
-        )
 
 
 def _placed(mesh: Mesh, v_nrm_local: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -186,19 +134,17 @@ def glb_bytes(
     tan /= np.maximum(np.linalg.norm(tan, axis=1, keepdims=True), 1e-20)
     tangent = np.concatenate([tan, tangent_local[:, 3:]], axis=1)
 
-    out = _GlbWriter()
+    out = GlbBuilder()
     f32 = np.float32
     attributes = {
-        "POSITION": out.add_accessor(pos.astype(f32), "VEC3", _FLOAT, _ARRAY_BUFFER, bounds=True),
-        "NORMAL": out.add_accessor(nrm.astype(f32), "VEC3", _FLOAT, _ARRAY_BUFFER),
-        "TANGENT": out.add_accessor(tangent.astype(f32), "VEC4", _FLOAT, _ARRAY_BUFFER),
-        "TEXCOORD_0": out.add_accessor(mesh.v_uv.astype(f32), "VEC2", _FLOAT, _ARRAY_BUFFER),
+        "POSITION": out.accessor(pos.astype(f32), "VEC3", _ARRAY_BUFFER, bounds=True),
+        "NORMAL": out.accessor(nrm.astype(f32), "VEC3", _ARRAY_BUFFER, bounds=False),
+        "TANGENT": out.accessor(tangent.astype(f32), "VEC4", _ARRAY_BUFFER, bounds=False),
+        "TEXCOORD_0": out.accessor(mesh.v_uv.astype(f32), "VEC2", _ARRAY_BUFFER, bounds=False),
     }
-    indices = out.add_accessor(
-        mesh.t_pos_idx.astype(np.uint32).reshape(-1), "SCALAR", _UNSIGNED_INT, _ELEMENT_ARRAY_BUFFER
-    )
+    indices = out.accessor(mesh.t_pos_idx.astype(np.uint32).reshape(-1), "SCALAR", _ELEMENT_ARRAY_BUFFER)
     images = encode_maps(baked)
-    image_views = [out.add_view(_png(images[k])) for k in MAP_KEYS]
+    image_views = [out.view(_png(images[k])) for k in MAP_KEYS]
     name = name or mesh.name
     doc = {
         "asset": {"version": "2.0", "generator": "FlashTex node pack"},
@@ -242,17 +188,15 @@ def plain_glb_bytes(mesh: Mesh, name: str | None = None, cameras: list[dict] | N
     vertex colours (``COLOR_0``) when it has them, one plain material (base colour white,
     metallic 0, roughness 0.5, two-sided), and ``cameras`` (:func:`_add_cameras`)."""
     _, pos, nrm = _placed(mesh, mesh_normals(mesh))
-    out = _GlbWriter()
+    out = GlbBuilder()
     f32 = np.float32
     attributes = {
-        "POSITION": out.add_accessor(pos.astype(f32), "VEC3", _FLOAT, _ARRAY_BUFFER, bounds=True),
-        "NORMAL": out.add_accessor(nrm.astype(f32), "VEC3", _FLOAT, _ARRAY_BUFFER),
+        "POSITION": out.accessor(pos.astype(f32), "VEC3", _ARRAY_BUFFER, bounds=True),
+        "NORMAL": out.accessor(nrm.astype(f32), "VEC3", _ARRAY_BUFFER, bounds=False),
     }
     if mesh.v_color is not None:
-        attributes["COLOR_0"] = out.add_accessor(mesh.v_color.astype(f32), "VEC3", _FLOAT, _ARRAY_BUFFER)
-    indices = out.add_accessor(
-        mesh.t_pos_idx.astype(np.uint32).reshape(-1), "SCALAR", _UNSIGNED_INT, _ELEMENT_ARRAY_BUFFER
-    )
+        attributes["COLOR_0"] = out.accessor(mesh.v_color.astype(f32), "VEC3", _ARRAY_BUFFER, bounds=False)
+    indices = out.accessor(mesh.t_pos_idx.astype(np.uint32).reshape(-1), "SCALAR", _ELEMENT_ARRAY_BUFFER)
     name = name or mesh.name
     doc = {
         "asset": {"version": "2.0", "generator": "FlashTex node pack"},
