@@ -193,6 +193,23 @@ def _json_rows(text: str, path: Path) -> list[tuple[int, dict]]:
     return rows
 
 
+def _job_file(
+    column: str, text: str, suffixes: tuple[str, ...], base: Path, problems: list[str]
+) -> Path | None:
+    """The file a cell names (relative to ``base``), or None with the reason added to ``problems``."""
+    path = Path(os.path.expanduser(text))
+    path = (path if path.is_absolute() else base / path).resolve()
+    if not text.lower().endswith(suffixes):
+        problems.append(f"{column} {text!r} is not a {'/'.join(e[1:] for e in suffixes)} file")
+    elif not path.is_file():
+        problems.append(f"{column} {text!r} not found (looked for {path})")
+    elif not os.access(path, os.R_OK):
+        problems.append(f"{column} {text!r} cannot be read (permissions of {path})")
+    else:
+        return path
+    return None
+
+
 def _job_from_row(row: dict, line: int, base: Path) -> Job:
     if "__error__" in row:
         raise ValueError(row["__error__"])
@@ -208,34 +225,17 @@ def _job_from_row(row: dict, line: int, base: Path) -> Job:
     for key in ("mesh", "prompt", "negative", *FILE_COLUMNS):
         if row.get(key) is not None and not isinstance(row[key], str):
             problems.append(f"{key} must be text, not {type(row[key]).__name__}")
-    mesh_text = row.get("mesh") if isinstance(row.get("mesh"), str) else ""
-    mesh_text = (mesh_text or "").strip()
+    mesh_text = row.get("mesh").strip() if isinstance(row.get("mesh"), str) else ""
     mesh = None
     if not mesh_text:
         problems.append("no mesh")
     else:
-        mesh = Path(os.path.expanduser(mesh_text))
-        mesh = (mesh if mesh.is_absolute() else base / mesh).resolve()
-        if not mesh_text.lower().endswith(MESH_EXTENSIONS):
-            problems.append(f"mesh {mesh_text!r} is not a {'/'.join(e[1:] for e in MESH_EXTENSIONS)} file")
-        elif not mesh.is_file():
-            problems.append(f"mesh {mesh_text!r} not found (looked for {mesh})")
-        elif not os.access(mesh, os.R_OK):
-            problems.append(f"mesh {mesh_text!r} cannot be read (permissions of {mesh})")
+        mesh = _job_file("mesh", mesh_text, MESH_EXTENSIONS, base, problems)
     files = []
     for column, suffixes in FILE_COLUMNS.items():
         text = row.get(column).strip() if isinstance(row.get(column), str) else ""
-        if not text:
-            continue
-        path = Path(os.path.expanduser(text))
-        path = (path if path.is_absolute() else base / path).resolve()
-        if not text.lower().endswith(suffixes):
-            problems.append(f"{column} {text!r} is not a {'/'.join(e[1:] for e in suffixes)} file")
-        elif not path.is_file():
-            problems.append(f"{column} {text!r} not found (looked for {path})")
-        elif not os.access(path, os.R_OK):
-            problems.append(f"{column} {text!r} cannot be read (permissions of {path})")
-        else:
+        path = _job_file(column, text, suffixes, base, problems) if text else None
+        if path is not None:
             files.append((column, path))
     seed = row.get("seed")
     if isinstance(seed, str):

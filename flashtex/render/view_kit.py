@@ -152,7 +152,9 @@ def _readme(mesh: Mesh, rig: list, rows: int, cols: int, resolution: int) -> str
         "",
         "rig.glb        the mesh where its file puts it, and one camera per view (view_0, view_1, ...).",
         "               Blender: File > Import > glTF; each camera renders one view (Resolution "
-        f"{resolution} x {resolution}).",
+        f"{resolution} x {resolution},",
+        "               Film > Transparent, View Transform Standard, the world lit by the HDRI you give",
+        "               FlashTex EnvironmentLight).",
         "cameras.json   the same cameras: camera_to_world (glTF axes, +Y up), yfov_deg, aspect, size.",
         "*_sheet.png    the views tiled row by row: light (LightControlNet), depth, normal;",
         "               template_sheet.png is the empty sheet: paint over the grey, keep the alpha.",

@@ -71,6 +71,19 @@ def _placed(mesh: Mesh, v_nrm_local: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return linear, pos, nrm
 
 
+def _one_mesh(name: str, attributes: dict, indices: int) -> dict:
+    """The document of one mesh of one primitive under one node, with material 0."""
+    return {
+        "asset": {"version": "2.0", "generator": "FlashTex node pack"},
+        "scene": 0,
+        "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0, "name": name}],
+        "meshes": [
+            {"name": name, "primitives": [{"attributes": attributes, "indices": indices, "material": 0}]}
+        ],
+    }
+
+
 def _quaternion(r: np.ndarray) -> list[float]:
     """The unit quaternion (x, y, z, w) of a (3, 3) rotation."""
     w = math.sqrt(max(0.0, 1.0 + r[0, 0] + r[1, 1] + r[2, 2])) / 2
@@ -147,13 +160,7 @@ def glb_bytes(
     image_views = [out.view(_png(images[k])) for k in MAP_KEYS]
     name = name or mesh.name
     doc = {
-        "asset": {"version": "2.0", "generator": "FlashTex node pack"},
-        "scene": 0,
-        "scenes": [{"nodes": [0]}],
-        "nodes": [{"mesh": 0, "name": name}],
-        "meshes": [
-            {"name": name, "primitives": [{"attributes": attributes, "indices": indices, "material": 0}]}
-        ],
+        **_one_mesh(name, attributes, indices),
         "materials": [
             {
                 "name": f"{name}_pbr",
@@ -199,13 +206,7 @@ def plain_glb_bytes(mesh: Mesh, name: str | None = None, cameras: list[dict] | N
     indices = out.accessor(mesh.t_pos_idx.astype(np.uint32).reshape(-1), "SCALAR", _ELEMENT_ARRAY_BUFFER)
     name = name or mesh.name
     doc = {
-        "asset": {"version": "2.0", "generator": "FlashTex node pack"},
-        "scene": 0,
-        "scenes": [{"nodes": [0]}],
-        "nodes": [{"mesh": 0, "name": name}],
-        "meshes": [
-            {"name": name, "primitives": [{"attributes": attributes, "indices": indices, "material": 0}]}
-        ],
+        **_one_mesh(name, attributes, indices),
         "materials": [
             {
                 "name": f"{name}_plain",
