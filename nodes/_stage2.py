@@ -104,6 +104,7 @@ def run_stage2(
             f"{node}: {iterations} iterations at {resolution}^2 on {device}, {plan}, "
             f"{config.fraction:.0%} of the reference pixels a step"
         )
+        logging.info(f"{node}: training on one UV set: {uv_mesh.uv_source}")
         result = train_texture(
             uv_mesh,
             texture,

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+
 import torch
 from comfy_api.latest import io
 
@@ -65,5 +67,6 @@ class BakeUV(io.ComfyNode):
             check_memory("cpu", task, bake_bytes(resolution), 0, "resolution")
             on_step = progress(1)
             uv_mesh = ensure_uv(mesh, unwrap, resolution, unwrap_part_faces)
+            logging.info(f"{NAME}: baking {resolution}^2 on one UV set: {uv_mesh.uv_source}")
             maps = bake_field(uv_mesh, texture, resolution, device=device, on_step=on_step)
         return io.NodeOutput(BakedMesh(uv_mesh, maps))

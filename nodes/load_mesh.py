@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import os
 
 import folder_paths
@@ -71,7 +72,13 @@ class LoadMesh(io.ComfyNode):
             outputs=[
                 MESH.Output("mesh", display_name="mesh"),
                 io.Int.Output("faces", display_name="faces"),
-                io.Boolean.Output("has_uv", display_name="has_uv"),
+                io.Boolean.Output(
+                    "has_uv",
+                    display_name="has_uv",
+                    tooltip="Whether the file's UVs were kept: every part needs them (a file where only "
+                    "some parts have UVs is unwrapped whole, and the log says so). A glTF primitive's UVs "
+                    "are the set its base colour reads, KHR_texture_transform applied.",
+                ),
             ],
         )
 
@@ -106,4 +113,5 @@ class LoadMesh(io.ComfyNode):
             if faces is not None and faces <= max_faces:  # over the limit: load_mesh says so
                 check_memory("cpu", f"loading {faces} triangles", mesh_load_bytes(faces), 0, LOWER)
             mesh = load_mesh(path, up_axis, max_faces, crease_angle_deg)
+        logging.info(f"{NAME}: {mesh_file}: {mesh.num_faces} triangles; UVs: {mesh.uv_source}")
         return io.NodeOutput(mesh, mesh.num_faces, mesh.v_uv is not None)

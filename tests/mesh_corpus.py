@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import struct
 import sys
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,7 +40,8 @@ class CorpusFile:
 
     ``area`` is the true surface area in the file's units (None for a file that must be
     refused); ``error`` a regex the refusal's message must match; ``needs`` an optional module
-    the file needs to be read (the test skips without it).
+    the file needs to be read (the test skips without it); ``colour`` the :data:`QUADRANTS` key
+    every face of a textured file shows.
     """
 
     name: str
@@ -47,6 +49,7 @@ class CorpusFile:
     area: float | None = None
     error: str | None = None
     needs: str | None = None
+    colour: str | None = None
 
 
 def triangle_area(v: np.ndarray, f: np.ndarray) -> float:
@@ -109,6 +112,33 @@ def star_prism(height: float = 0.5) -> tuple[np.ndarray, list[list[int]], float]
     sides = [[i, (i + 1) % n, n + (i + 1) % n, n + i] for i in range(n)]
     perimeter = float(np.linalg.norm(xy - np.roll(xy, -1, axis=0), axis=1).sum())
     return v, [bottom, top, *sides], 2 * polygon_area(xy) + perimeter * height
+
+
+def star_washer(height: float = 0.5) -> tuple[np.ndarray, list[list[int]], float]:
+    """The star prism with a ten-cornered star hole through it, each cap one bridge polygon.
+
+    A cap's corner sequence goes from the outline's corner 0 along a bridge edge to the hole,
+    round the hole the other way, back along the same edge, then round the outline: 78 corners,
+    two vertices visited twice, as LightWave and CAD exporters write a face with a hole.
+    ``(v_pos, polygons, area)``; the walls are quads.
+    """
+    outer = star()
+    small = star(5, 0.3, 0.15)
+    hole = np.concatenate([small[:1], small[:0:-1]])  # clockwise, from the corner on the bridge
+    xy = np.concatenate([outer, hole])
+    n, m, k = len(xy), len(outer), len(hole)
+    v = np.concatenate([np.c_[xy, np.zeros(n)], np.c_[xy, np.full(n, height)]])
+    cap = [0, *range(m, m + k), m, *range(m)]  # counter-clockwise seen from +z
+    top = [n + i for i in cap]
+    bottom = cap[::-1]
+    walls = [[i, (i + 1) % m, n + (i + 1) % m, n + i] for i in range(m)]
+    walls += [[m + j, m + (j + 1) % k, n + m + (j + 1) % k, n + m + j] for j in range(k)]
+
+    def perimeter(p: np.ndarray) -> float:
+        return float(np.linalg.norm(p - np.roll(p, -1, axis=0), axis=1).sum())
+
+    caps = 2 * (polygon_area(outer) - polygon_area(hole))
+    return v, [bottom, top, *walls], caps + (perimeter(outer) + perimeter(hole)) * height
 
 
 # ---------------------------------------------------------------- glTF writing
@@ -184,6 +214,14 @@ class Gltf:
             prim["mode"] = mode
         return prim
 
+    def base_color(self, png: bytes, **info) -> int:
+        """A material whose base colour is ``png`` (embedded), its textureInfo ``{"index", **info}``."""
+        self._list("images").append({"bufferView": self.view(png), "mimeType": "image/png"})
+        self._list("textures").append({"source": len(self.doc["images"]) - 1})
+        slot = {"index": len(self.doc["textures"]) - 1, **info}
+        self._list("materials").append({"pbrMetallicRoughness": {"baseColorTexture": slot}})
+        return len(self.doc["materials"]) - 1
+
     def extension(self, name: str, required: bool = True) -> None:
         if name not in self._list("extensionsUsed"):
             self.doc["extensionsUsed"].append(name)
@@ -212,6 +250,41 @@ def _box_gltf(**prim_kw) -> tuple[Gltf, int]:
     g = Gltf()
     v, n, uv, f = box()
     return g, g.mesh([g.primitive(v, f, n, uv, **prim_kw)])
+
+
+def png_rgb(image: np.ndarray) -> bytes:
+    """An 8-bit RGB PNG of an (H, W, 3) uint8 array (zlib only, no imaging library)."""
+    h, w, _ = image.shape
+    rows = b"".join(b"\0" + image[y].astype(np.uint8).tobytes() for y in range(h))
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    head = struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)
+    return (
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", head)
+        + chunk(b"IDAT", zlib.compress(rows))
+        + chunk(b"IEND", b"")
+    )
+
+
+# Four flat quadrants, by image position (glTF UVs: u right, v down): the colour a face shows says
+# which part of the image its UVs read.
+QUADRANTS = {
+    "top left": (255, 0, 0),
+    "top right": (0, 255, 0),
+    "bottom left": (0, 0, 255),
+    "bottom right": (255, 255, 255),
+}
+
+
+def quadrant_png(size: int = 16) -> bytes:
+    half = size // 2
+    image = np.zeros((size, size, 3), np.uint8)
+    image[:half, :half], image[:half, half:] = QUADRANTS["top left"], QUADRANTS["top right"]
+    image[half:, :half], image[half:, half:] = QUADRANTS["bottom left"], QUADRANTS["bottom right"]
+    return png_rgb(image)
 
 
 # ---------------------------------------------------------------- valid files
@@ -393,6 +466,32 @@ def write_two_uv_sets(d: Path) -> Path:
     return g.glb(d / "two_uv_sets.glb")
 
 
+def write_base_color_on_texcoord_1(d: Path) -> Path:
+    """The box whose base colour reads TEXCOORD_1 (the bottom-right quadrant); TEXCOORD_0 points
+    at the top-left one."""
+    v, n, uv, f = box()
+    g = Gltf()
+    second = g.accessor((uv * 0.4 + 0.55).astype(np.float32))
+    prim = g.primitive(v, f, n, (uv * 0.4 + 0.05).astype(np.float32), TEXCOORD_1=second)
+    prim["material"] = g.base_color(quadrant_png(), texCoord=1)
+    g.scene([g.node(mesh=g.mesh([prim]))])
+    return g.glb(d / "base_color_texcoord_1.glb")
+
+
+def write_texture_transform(d: Path) -> Path:
+    """The box whose base colour's KHR_texture_transform (scale 0.4, a quarter turn, an offset)
+    moves every UV into the bottom-right quadrant; read untransformed they span all four, and
+    with the rotation's sign wrong they land top right."""
+    v, n, uv, f = box()
+    g = Gltf()
+    prim = g.primitive(v, f, n, uv.astype(np.float32))
+    transform = {"offset": [0.55, 0.95], "rotation": float(np.pi / 2), "scale": [0.4, 0.4]}
+    prim["material"] = g.base_color(quadrant_png(), extensions={"KHR_texture_transform": transform})
+    g.extension("KHR_texture_transform", required=False)
+    g.scene([g.node(mesh=g.mesh([prim]))])
+    return g.glb(d / "texture_transform.glb")
+
+
 def write_obj_star(d: Path) -> Path:
     v, polygons, _ = star_prism()
     lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in v]
@@ -431,9 +530,47 @@ def write_obj_repeated_loop(d: Path) -> Path:
 REPEATED_LOOP_AREA = 1.0 + 1.0
 
 
+def star_hole() -> tuple[np.ndarray, list[int], float]:
+    """The washer's top cap alone, flat at z = 0: one 78-corner bridge polygon. ``(v_pos, face, area)``.
+
+    Dropping its repeated corners (the old reading) leaves 1.7 % of it uncovered."""
+    v, polygons, _ = star_washer()
+    n = len(v) // 2
+    xy = v[:n, :2]
+    return v[:n], polygons[0][::-1], polygon_area(xy[:66]) - polygon_area(xy[66:])
+
+
+def write_obj_hole(d: Path) -> Path:
+    """The star cap with a hole as one OBJ face, ``v/vt`` corners (planar UVs)."""
+    v, face, _ = star_hole()
+    lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in v]
+    lines += [f"vt {(x + 1) / 2:.6f} {(y + 1) / 2:.6f}" for x, y, _ in v]
+    lines += ["f " + " ".join(f"{i + 1}/{i + 1}" for i in face)]
+    (d / "star_hole.obj").write_text("\n".join(lines) + "\n")
+    return d / "star_hole.obj"
+
+
+def write_ply_hole(d: Path) -> Path:
+    v, face, _ = star_hole()
+    return _write_ply_polygons(d / "star_hole.ply", v, [face])
+
+
+def write_obj_washer(d: Path) -> Path:
+    v, polygons, _ = star_washer()
+    lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in v]
+    lines += ["f " + " ".join(str(i + 1) for i in p) for p in polygons]
+    (d / "star_washer.obj").write_text(
+        "# caps with a hole, each one bridge polygon (corners 1 and 67 twice)\n" + "\n".join(lines) + "\n"
+    )
+    return d / "star_washer.obj"
+
+
 def write_ply_star(d: Path) -> Path:
     """The star prism as a binary little-endian PLY with polygon faces."""
-    v, polygons, _ = star_prism()
+    return _write_ply_polygons(d / "star_prism.ply", *star_prism()[:2])
+
+
+def _write_ply_polygons(path: Path, v: np.ndarray, polygons: list[list[int]]) -> Path:
     head = (
         f"ply\nformat binary_little_endian 1.0\nelement vertex {len(v)}\n"
         "property float x\nproperty float y\nproperty float z\n"
@@ -442,8 +579,8 @@ def write_ply_star(d: Path) -> Path:
     body = v.astype("<f4").tobytes()
     for p in polygons:
         body += struct.pack("<B", len(p)) + np.asarray(p, "<i4").tobytes()
-    (d / "star_prism.ply").write_bytes(head.encode() + body)
-    return d / "star_prism.ply"
+    path.write_bytes(head.encode() + body)
+    return path
 
 
 # ---------------------------------------------------------------- broken files
@@ -532,6 +669,8 @@ def write_cut_stl(d: Path) -> Path:
 
 
 _, _, STAR_PRISM_AREA = star_prism()
+_, _, STAR_WASHER_AREA = star_washer()
+_, _, STAR_HOLE_AREA = star_hole()
 STAR_CAP_AREA = polygon_area(star())
 
 CORPUS = [
@@ -545,10 +684,15 @@ CORPUS = [
     CorpusFile("gpu_instancing.glb", write_gpu_instancing, 3 * BOX_AREA),
     CorpusFile("big_indices.glb", write_big_indices, 100.0),
     CorpusFile("two_uv_sets.glb", write_two_uv_sets, BOX_AREA),
+    CorpusFile("base_color_texcoord_1.glb", write_base_color_on_texcoord_1, BOX_AREA, colour="bottom right"),
+    CorpusFile("texture_transform.glb", write_texture_transform, BOX_AREA, colour="bottom right"),
     CorpusFile("star_prism.obj", write_obj_star, STAR_PRISM_AREA),
     CorpusFile("star_relative.obj", write_obj_relative_star, STAR_CAP_AREA),
     CorpusFile("repeated_loop.obj", write_obj_repeated_loop, REPEATED_LOOP_AREA),
     CorpusFile("star_prism.ply", write_ply_star, STAR_PRISM_AREA),
+    CorpusFile("star_washer.obj", write_obj_washer, STAR_WASHER_AREA),
+    CorpusFile("star_hole.obj", write_obj_hole, STAR_HOLE_AREA),
+    CorpusFile("star_hole.ply", write_ply_hole, STAR_HOLE_AREA),
     CorpusFile(
         "version1.gltf", write_gltf1, error=r"'version1.gltf' is glTF 1\.0, and only glTF 2\.0 is read"
     ),

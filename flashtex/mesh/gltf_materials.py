@@ -11,6 +11,7 @@ import numpy as np
 from .glb import GlbBuilder
 from .gltf_buffers import Views, data_uri, inside
 from .gltf_doc import GltfDoc
+from .gltf_uv import material_source, slot_fits
 
 
 def embed_images(doc: GltfDoc, views: Views, folder: str, out: GlbBuilder) -> list[int | None]:
@@ -76,10 +77,17 @@ def _is_number(x: Any) -> bool:
 
 
 def _material(material: dict, textures: dict[int, int]) -> dict:
-    """A material's core fields that have the right types; texture slots re-indexed."""
+    """A material's core fields that have the right types; texture slots re-indexed.
+
+    Slots read ``TEXCOORD_0`` as written (:mod:`flashtex.mesh.gltf_uv`: the UV set the material
+    keeps, its transform applied); a slot reading other UVs than that is dropped.
+    """
+    source = material_source(material)
 
     def slot(info: Any, extra: tuple[str, ...] = ()) -> dict | None:
         if not isinstance(info, dict) or not _is_int(info.get("index")) or info["index"] not in textures:
+            return None
+        if not slot_fits(info, source):
             return None
         return {"index": textures[info["index"]], **{k: info[k] for k in extra if _is_number(info.get(k))}}
 

@@ -6,7 +6,9 @@ and gltf-transform compress geometry with Draco (``KHR_draco_mesh_compression``)
 exporters write triangle strips and fans, and ``EXT_mesh_gpu_instancing`` repeats one mesh many
 times. :func:`plain_glb` reads all of that and writes one GLB with only core glTF 2.0: every
 primitive as float32 ``POSITION`` / ``NORMAL`` / ``TEXCOORD_0`` / ``COLOR_0`` and uint32 triangle
-indices (mode 4), images embedded, the node hierarchy and materials as they were.
+indices (mode 4), images embedded, the node hierarchy and materials as they were. ``TEXCOORD_0``
+is the set the primitive's material reads, ``KHR_texture_transform`` applied
+(:mod:`flashtex.mesh.gltf_uv`).
 
 A file that is not valid is refused with one :class:`MeshError` naming the file, the cause and
 where it is, as a JSON path (``meshes[0].primitives[1].indices``): glTF 1.0, an index out of
@@ -31,6 +33,7 @@ from .gltf_buffers import Accessors, Buffers, Views, to_float
 from .gltf_doc import GltfDoc, json_type, version_one
 from .gltf_materials import carry_materials, embed_images
 from .gltf_nodes import scene_nodes
+from .gltf_uv import UvSource, apply_affine, material_source
 from .triangle_mesh import MeshError
 
 MODES = {
@@ -103,11 +106,14 @@ def read_gltf(path: str) -> tuple[dict, bytes | None]:
     return doc, binary
 
 
-def plain_glb(path: str | os.PathLike) -> bytes:
+def plain_glb(path: str | os.PathLike, notes: list[str] | None = None) -> bytes:
     """Read a ``.gltf`` / ``.glb`` file and write it as a GLB that uses only core glTF 2.0.
 
     Args:
         path: the file; its ``.bin`` buffers and images must lie in its folder or below.
+        notes: when given, each primitive whose UVs came from another set than ``TEXCOORD_0``, or
+            were moved by a texture transform, appends where they came from
+            (:meth:`~flashtex.mesh.gltf_uv.UvSource.describe`).
 
     Returns:
         The bytes of a GLB: the default scene's node hierarchy (``EXT_mesh_gpu_instancing``
@@ -130,7 +136,7 @@ def plain_glb(path: str | os.PathLike) -> bytes:
     buffers = Buffers(doc, folder, binary)
     views = Views(doc, buffers)
     accessors = Accessors(doc, views)
-    meshes, modes_seen = _meshes(doc, accessors, views, out)
+    meshes, modes_seen = _meshes(doc, accessors, views, out, notes if notes is not None else [])
     if not any(meshes):
         found = ", ".join(sorted(modes_seen)) or "no primitives"
         raise MeshError(
@@ -211,7 +217,7 @@ def _draco(
 
 
 def _meshes(
-    doc: GltfDoc, accessors: Accessors, views: Views, out: GlbBuilder
+    doc: GltfDoc, accessors: Accessors, views: Views, out: GlbBuilder, notes: list[str]
 ) -> tuple[list[list[dict] | None], set[str]]:
     """Each mesh's plain primitives (None when it has no triangles) and the modes skipped."""
     result: list[list[dict] | None] = []
@@ -229,13 +235,27 @@ def _meshes(
             if mode not in TRIANGLE_MODES:
                 skipped.add(f"{MODES[mode]} (mode {mode})")
                 continue
-            prims.append(_primitive(doc, prim, mode, accessors, views, out, path))
+            prims.append(_primitive(doc, prim, mode, accessors, views, out, path, notes))
         result.append(prims or None)
     return result, skipped
 
 
+def _uv_source(doc: GltfDoc, prim: dict, path: str) -> UvSource:
+    """The UV set and transform the primitive's material reads (TEXCOORD_0 as is without one)."""
+    if "material" not in prim:
+        return UvSource()
+    return material_source(doc.items("materials")[doc.index(prim, "material", "materials", path)])
+
+
 def _primitive(
-    doc: GltfDoc, prim: dict, mode: int, accessors: Accessors, views: Views, out: GlbBuilder, path: str
+    doc: GltfDoc,
+    prim: dict,
+    mode: int,
+    accessors: Accessors,
+    views: Views,
+    out: GlbBuilder,
+    path: str,
+    notes: list[str],
 ) -> dict:
     attrs = doc.get(prim, "attributes", dict, path)
     apath = f"{path}.attributes"
@@ -244,20 +264,25 @@ def _primitive(
     draco, faces = ({}, None)
     if isinstance(prim.get("extensions"), dict) and "KHR_draco_mesh_compression" in prim["extensions"]:
         draco, faces = _draco(doc, prim, views, path)
+    uv = _uv_source(doc, prim, path)
     arrays: dict[str, np.ndarray] = {}
     for key, width in _ATTRIBUTES.items():
-        if key not in attrs:
+        source = uv.attribute if key == "TEXCOORD_0" else key
+        if source not in attrs:
             continue
-        a = doc.index(attrs, key, "accessors", apath)
+        a = doc.index(attrs, source, "accessors", apath)
         _, w, _, normalized = accessors.spec(a)
-        if key in draco:
-            arrays[key] = to_float(draco[key], normalized)
+        if source in draco:
+            arrays[key] = to_float(draco[source], normalized)
         else:
             arrays[key] = accessors.floats(a)
         if width is not None and arrays[key].shape[1] != width or arrays[key].shape[1] not in (2, 3, 4):
             raise doc.error(
-                f"{apath}.{key}", f"{arrays[key].shape[1]} components per element", "re-export it"
+                f"{apath}.{source}", f"{arrays[key].shape[1]} components per element", "re-export it"
             )
+    if "TEXCOORD_0" in arrays and uv != UvSource():
+        arrays["TEXCOORD_0"] = apply_affine(arrays["TEXCOORD_0"], uv)
+        notes.append(uv.describe())
     position = arrays["POSITION"]
     n = len(position)
     if not np.isfinite(position).all():

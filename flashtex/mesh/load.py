@@ -37,13 +37,15 @@ from .triangle_mesh import Mesh, MeshError
 from .weld import weld_indices
 
 
-def _open_scene(path: str):
-    """The file as a trimesh Scene: glTF rewritten plain, OBJ polygons ear-clipped first."""
+def _open_scene(path: str, uv_notes: list[str]):
+    """The file as a trimesh Scene: glTF rewritten plain (``uv_notes`` gets where its UVs come
+    from, :func:`plain_glb`), OBJ polygons ear-clipped first."""
     import trimesh
 
     ext = os.path.splitext(path)[1].lower()
     if ext in (".glb", ".gltf"):  # errors in the file are named by plain_glb itself
-        return trimesh.load(io.BytesIO(plain_glb(path)), file_type="glb", force="scene", process=False)
+        data = plain_glb(path, uv_notes)
+        return trimesh.load(io.BytesIO(data), file_type="glb", force="scene", process=False)
     if ext == ".obj":
         with open(path, "rb") as f:
             text = trimesh.util.decode_text(f.read())
@@ -67,12 +69,12 @@ def _open_scene(path: str):
     return trimesh.load(path, force="scene", process=False)
 
 
-def _read_geometries(path: str) -> list[tuple[object, np.ndarray | None]]:
+def _read_geometries(path: str, uv_notes: list[str]) -> list[tuple[object, np.ndarray | None]]:
     """Every geometry instance moved to its node's place, with the file's normals (or None)."""
     import trimesh
 
     try:
-        scene = _open_scene(path)
+        scene = _open_scene(path, uv_notes)
     except MeshError:
         raise
     except Exception as exc:  # trimesh raises many types for broken files
@@ -208,7 +210,10 @@ def load_mesh(
     glTF is read through :func:`~flashtex.mesh.gltf_plain.plain_glb` (Draco, meshopt, quantized
     attributes, strips, fans, instancing); OBJ and PLY polygons are ear-clipped in their plane
     (:mod:`flashtex.mesh.polygons`); vertices are welded by position (and UV, when every part has
-    UVs, which are then kept; and normal). See ``docs/mesh_files.md``.
+    UVs, which are then kept; and normal). A glTF primitive's UVs are the set its material reads,
+    ``KHR_texture_transform`` applied (:mod:`flashtex.mesh.gltf_uv`). ``Mesh.uv_source`` says
+    which UVs were kept, or why none were (a file where only some parts have UVs is unwrapped
+    whole). See ``docs/mesh_files.md``.
 
     Normals (``Mesh.v_nrm``): when every part has vertex normals in the file (glTF ``NORMAL``,
     OBJ ``vn``, PLY ``nx ny nz``; finite, non-zero), those, moved with the node transforms
@@ -244,7 +249,8 @@ def load_mesh(
     declared = count_faces(path)
     if declared is not None and declared > max_faces:  # refused before parsing it
         raise _too_many_faces(path, declared, max_faces)
-    geometries = _read_geometries(path)
+    uv_notes: list[str] = []
+    geometries = _read_geometries(path, uv_notes)
     found = [(g, n) for g, n in geometries if isinstance(g, trimesh.Trimesh) and len(g.faces) > 0]
     parts = [g for g, _ in found]
     if not parts:
@@ -257,7 +263,9 @@ def load_mesh(
     if num_faces > max_faces:
         raise _too_many_faces(path, num_faces, max_faces)
     uvs = [_part_uv(g) for g in parts]
-    keep_uv = all(uv is not None for uv in uvs)
+    with_uv = sum(uv is not None for uv in uvs)
+    keep_uv = with_uv == len(parts)
+    uv_source = _uv_source(ext, with_uv, len(parts), uv_notes)
     colors = [_part_vertex_colors(g) for g in parts]
     keep_color = all(c is not None for c in colors)
     textures = {id(t): t for t in (_part_texture(g) for g in parts) if t is not None}
@@ -303,7 +311,23 @@ def load_mesh(
         v_uv = v_uv[vmapping] if v_uv is not None else None
         v_color = v_color[vmapping] if v_color is not None else None
     name = os.path.splitext(os.path.basename(path))[0]
-    return Mesh(v_norm, t_pos_idx, v_uv, to_world, name, v_color, texture, rm, normal_map, v_nrm)
+    return Mesh(v_norm, t_pos_idx, v_uv, to_world, name, v_color, texture, rm, normal_map, v_nrm, uv_source)
+
+
+def _uv_source(ext: str, with_uv: int, parts: int, notes: list[str]) -> str:
+    """:attr:`Mesh.uv_source` of a loaded file: the set kept, or why none is."""
+    if with_uv == 0:
+        return "none in the file"
+    if with_uv < parts:
+        return (
+            f"none kept: {with_uv} of {parts} parts have UVs in the file, so the whole mesh is "
+            "unwrapped anew (BakeUV, SDSOptimize) and no part keeps its own layout"
+        )
+    if notes:
+        return "the file's " + " and ".join(sorted(set(notes))) + ", as its materials' textures read them"
+    return "the file's " + {".glb": "TEXCOORD_0", ".gltf": "TEXCOORD_0", ".obj": "vt coordinates"}.get(
+        ext, "UVs"
+    )
 
 
 def _part_uv(g) -> np.ndarray | None:

@@ -2,10 +2,17 @@
 
 A face of n corners is triangulated by ear clipping in its own plane, so a concave polygon (an
 L, a star, the 66-sided outline a CAD exporter writes) gives triangles that exactly cover it,
-never the overlapping fan that cutting from its first corner gives. Corners that repeat a vertex
-already in the face (a loop written twice, a closing corner equal to the first) are dropped
-first, as Blender's OBJ importer does. Triangles keep the polygon's winding, so a face that was
-counter-clockwise seen from outside gives triangles that are too.
+never the overlapping fan that cutting from its first corner gives. Triangles keep the
+polygon's winding, so a face that was counter-clockwise seen from outside gives triangles that
+are too.
+
+Repeated corners (:func:`outline_corners`): a corner equal to the one before it (a closing corner
+equal to the first) is dropped, and a loop written twice is read once. Any other repeat is part
+of the outline: a *bridge polygon* (a keyhole), as LightWave and CAD exporters write a face with a
+hole, goes in along a bridge edge, round the hole the other way, and back out along the same edge,
+so the bridge's two ends each appear twice. Its full corner sequence is clipped, which covers the
+face minus its hole: the area of the shoelace sum over every corner, as Blender's importers give.
+A sequence whose full outline has no area (``a b a c``) falls back to its distinct corners.
 
 Quads, the common case, are done for all faces at once: the diagonal from a reflex corner, or
 from the first corner when the quad is convex. Larger polygons are clipped one at a time.
@@ -33,6 +40,29 @@ def unique_corners(corners: Sequence[int]) -> list[int]:
     return keep
 
 
+def outline_corners(corners: Sequence[int]) -> list[int]:
+    """The positions in ``corners`` that make the face's outline, in order.
+
+    A corner equal to the one before it (cyclically: a closing corner equal to the first) is
+    dropped, and a loop written k times is read once; other repeats stay (a bridge polygon's).
+
+    >>> outline_corners([1, 2, 3, 4, 1, 2, 3, 4])
+    [0, 1, 2, 3]
+    >>> outline_corners([5, 5, 6, 7, 5])
+    [0, 2, 3]
+    >>> outline_corners([0, 4, 7, 6, 5, 4, 0, 1, 2, 3])  # a square with a hole, bridged at 0-4
+    [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
+    """
+    keep = [i for i, c in enumerate(corners) if i == 0 or c != corners[i - 1]]
+    while len(keep) > 1 and corners[keep[-1]] == corners[keep[0]]:
+        keep.pop()
+    n = len(keep)
+    for period in range(3, n // 2 + 1):
+        if n % period == 0 and all(corners[keep[i]] == corners[keep[i % period]] for i in range(n)):
+            return keep[:period]
+    return keep
+
+
 def polygon_normal(points: np.ndarray) -> np.ndarray:
     """(3,) Newell normal of a polygon: its area vector.
 
@@ -51,12 +81,13 @@ def ear_clip(points: np.ndarray) -> np.ndarray:
     """Triangulate one simple polygon by ear clipping in its best-fit plane.
 
     Args:
-        points: (n, 3) float corners in order (n >= 3), without repeated corners.
+        points: (n, 3) float corners in order (n >= 3), no corner equal to the one before it.
 
     Returns:
         (n - 2, 3) int64 indices into ``points``, each triangle wound as the polygon. A
         self-intersecting polygon still gets n - 2 triangles (the least-bad corner is cut when no
-        ear is left). A polygon with no area gives its fan.
+        ear is left). A polygon with no area gives its fan. A bridge polygon (corners at one
+        position twice, the outline touching itself) is clipped as the region it bounds.
 
     >>> square_with_notch = np.array([[0, 0, 0], [2, 0, 0], [2, 2, 0], [1, 1, 0], [0, 2, 0]], float)
     >>> ear_clip(square_with_notch).tolist()
@@ -176,7 +207,7 @@ def triangulate_corners(
     faces, corners = [], []
     quads: list[tuple[int, list[int]]] = []
     for f, poly in enumerate(polygons):
-        keep = unique_corners(poly)
+        keep = _face_corners(v, poly)
         if len(keep) < 3:
             continue
         if len(keep) == 3:
@@ -199,6 +230,20 @@ def triangulate_corners(
     if not faces:
         return np.zeros((0, 3), np.int64), np.zeros((0, 3), np.int64)
     return np.asarray(faces, dtype=np.int64), np.asarray(corners, dtype=np.int64)
+
+
+def _face_corners(v: np.ndarray, poly: Sequence[int]) -> list[int]:
+    """The corners a face is clipped with: its outline, or its distinct corners when the outline
+    repeats a vertex and bounds no area (a degenerate ``a b a c``)."""
+    keep = outline_corners(poly)
+    vertices = [poly[i] for i in keep]
+    if len(set(vertices)) == len(vertices):
+        return keep
+    p = v[vertices]
+    extent = float(np.ptp(p, axis=0).max())
+    if np.linalg.norm(polygon_normal(p)) > 1e-9 * extent * extent:
+        return keep
+    return unique_corners(poly)
 
 
 def repeats_a_vertex(faces: np.ndarray) -> np.ndarray:

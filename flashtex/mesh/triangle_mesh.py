@@ -43,6 +43,8 @@ class Mesh:
             texture (OpenGL, green up), or None. Both only with ``texture``.
         v_nrm: (V, 3) float32 unit vertex normals in normalised space (the file's, or split at
             creases by :func:`load_mesh`), or None: then :func:`mesh_normals` computes smooth ones.
+        uv_source: where ``v_uv`` came from, in words for a log line (``"the file's TEXCOORD_1"``,
+            ``"a new xatlas layout"``), or why there are none.
     """
 
     v_pos: np.ndarray
@@ -55,6 +57,7 @@ class Mesh:
     roughness_metallic: np.ndarray | None = None
     normal_map: np.ndarray | None = None
     v_nrm: np.ndarray | None = None
+    uv_source: str = ""
 
     def __post_init__(self) -> None:
         check_shape("v_pos", self.v_pos, ("V", 3))
@@ -76,7 +79,12 @@ class Mesh:
         return int(self.t_pos_idx.shape[0])
 
     def with_uv(
-        self, v_pos: np.ndarray, t_pos_idx: np.ndarray, v_uv: np.ndarray, vmapping: np.ndarray | None = None
+        self,
+        v_pos: np.ndarray,
+        t_pos_idx: np.ndarray,
+        v_uv: np.ndarray,
+        vmapping: np.ndarray | None = None,
+        uv_source: str = "a new xatlas layout",
     ) -> Mesh:
         """Return a copy with new (seam-split) vertices and UVs, keeping ``to_world`` and name.
 
@@ -93,6 +101,7 @@ class Mesh:
             v_uv=v_uv,
             v_color=color,
             v_nrm=nrm,
+            uv_source=uv_source,
             texture=None,
             roughness_metallic=None,
             normal_map=None,

@@ -73,7 +73,7 @@ def ensure_uv(mesh: Mesh, mode: str = "auto", resolution: int = 2048, faces_per_
     if mesh.v_uv is not None and mode != "always":
         moved = uv_into_unit_tile(mesh.v_uv)
         if moved is not mesh.v_uv:
-            mesh = replace(mesh, v_uv=moved)
+            mesh = replace(mesh, v_uv=moved, uv_source=f"{mesh.uv_source}, moved into the 0..1 tile")
     usable = mesh.v_uv is not None and uv_layout_is_usable(mesh.v_uv, mesh.t_pos_idx)
     if mode == "never" and not usable:
         if mesh.v_uv is None:

@@ -10,9 +10,14 @@ import pytest
 import trimesh
 from mesh_corpus import (
     CORPUS,
+    QUADRANTS,
+    STAR_HOLE_AREA,
     STAR_PRISM_AREA,
+    STAR_WASHER_AREA,
+    Gltf,
     box,
     star,
+    star_hole,
     triangle_area,
     write_mirrored_no_normals,
     write_obj_star,
@@ -47,6 +52,32 @@ def test_valid_files_give_their_true_area(corpus_dir, entry):
         pytest.skip(f"{entry.needs} is not installed")
     mesh = load_mesh(corpus_dir / entry.name)
     assert world_area(mesh) == pytest.approx(entry.area, rel=0.005)
+
+
+def face_colours(uv: np.ndarray, faces: np.ndarray, image: np.ndarray) -> np.ndarray:
+    """(F, C) the image's texel at each face's UV centroid (glTF UVs, repeating)."""
+    c = uv[faces].mean(1) % 1.0
+    h, w = image.shape[:2]
+    return image[(c[:, 1] * h).astype(int).clip(0, h - 1), (c[:, 0] * w).astype(int).clip(0, w - 1)]
+
+
+@pytest.mark.parametrize("entry", [c for c in CORPUS if c.colour is not None], ids=lambda c: c.name)
+def test_textured_files_map_their_base_colour_through_the_uvs_it_reads(corpus_dir, entry):
+    mesh = load_mesh(corpus_dir / entry.name)
+    seen = face_colours(mesh.v_uv, mesh.t_pos_idx, mesh.texture)
+    np.testing.assert_allclose(seen, np.broadcast_to(np.array(QUADRANTS[entry.colour]) / 255, seen.shape))
+    assert ("TEXCOORD_1" in mesh.uv_source) == ("texcoord_1" in entry.name), mesh.uv_source
+    assert ("KHR_texture_transform applied" in mesh.uv_source) == ("transform" in entry.name)
+
+
+def test_only_some_parts_with_uvs_unwrap_the_whole_mesh_and_say_so(tmp_path):
+    v, n, uv, f = box()
+    g = Gltf()
+    with_uv, without = g.primitive(v, f, n, uv), g.primitive(v + [3, 0, 0], f, n)
+    g.scene([g.node(mesh=g.mesh([with_uv, without]))])
+    mesh = load_mesh(g.glb(tmp_path / "partial.glb"))
+    assert mesh.v_uv is None
+    assert mesh.uv_source.startswith("none kept: 1 of 2 parts have UVs"), mesh.uv_source
 
 
 @pytest.mark.parametrize("entry", [c for c in CORPUS if c.error is not None], ids=lambda c: c.name)
@@ -192,6 +223,40 @@ def test_ear_clipping_covers_random_star_polygons_exactly(seed):
     assert area == pytest.approx(0.5 * np.linalg.norm(normal), rel=1e-9)
     q = p[tri]
     assert (np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]) @ normal > -1e-12).all()  # the polygon's winding
+
+
+@pytest.mark.parametrize(
+    ("name", "area"),
+    [
+        ("star_hole.obj", STAR_HOLE_AREA),
+        ("star_hole.ply", STAR_HOLE_AREA),
+        ("star_washer.obj", STAR_WASHER_AREA),
+    ],
+)
+def test_bridge_polygons_cover_the_face_minus_its_hole(corpus_dir, name, area):
+    # Dropping the repeated corners left 1.7 % of the cap uncovered (0.14 % of the washer).
+    assert world_area(load_mesh(corpus_dir / name)) == pytest.approx(area, rel=2e-5)
+
+
+@pytest.mark.parametrize("start", [0, 1, 5, 40, 70])
+def test_a_bridge_polygon_is_clipped_from_any_first_corner_and_in_any_plane(start):
+    v, face, area = star_hole()
+    face = face[start:] + face[:start]
+    rotation = np.linalg.qr(np.random.default_rng(start).normal(size=(3, 3)))[0]
+    p = v @ rotation.T
+    tri = triangulate_polygons(p, [face])
+    assert len(tri) == len(face) - 2
+    assert triangle_area(p, tri) == pytest.approx(area, rel=1e-9)
+    normal = polygon_normal(p[face])
+    q = p[tri]
+    assert (np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]) @ normal > -1e-12).all()
+
+
+def test_repeats_that_bound_no_area_fall_back_to_the_distinct_corners():
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], float)
+    assert triangulate_polygons(v, [[0, 1, 0, 2]]).tolist() == [[0, 1, 2]]
+    assert triangulate_polygons(v, [[0, 1, 3, 2, 0]]).shape == (2, 3)  # closing corner: a quad
+    assert triangulate_polygons(v, [[0, 1, 3, 2, 0, 1, 3, 2]]).shape == (2, 3)  # the loop twice
 
 
 @pytest.mark.parametrize("reflex", range(4))

@@ -15,8 +15,9 @@ import numpy as np
 import pytest
 import trimesh
 from gltf_check import validate
+from graphs import export_glb, load_mesh, node
 from graphs import mesh_to_glb as graph
-from mesh_corpus import CORPUS, triangle_area
+from mesh_corpus import CORPUS, QUADRANTS, triangle_area
 
 
 def glb_area(path) -> float:
@@ -79,3 +80,25 @@ def test_a_mirrored_instance_exports_facing_out(comfy, uploaded):
         centre = mesh.vertices[side].mean(0)
         outward = np.einsum("fc,fc->f", np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), t.mean(1) - centre)
         assert (outward > 0).all()
+
+
+@pytest.mark.parametrize("entry", [c for c in CORPUS if c.colour is not None], ids=lambda c: c.name)
+def test_a_file_texture_keeps_the_uvs_its_base_colour_reads_through_mesh_material(comfy, uploaded, entry):
+    # LoadMesh -> MeshMaterial -> ExportGLB: the GLB's one UV set and its base colour show every
+    # face the quadrant the file's texCoord and KHR_texture_transform point at.
+    graph_ = {
+        "1": load_mesh(uploaded[entry.name]),
+        "2": node("FlashTexMeshMaterial", mesh=["1", 0], max_resolution=64),
+        "3": export_glb(["2", 0], f"flashtex/corpus_uv_{entry.name.replace('.', '_')}"),
+    }
+    result = comfy.run(graph_)
+    assert result.ok, result.error_text()
+    geometry = trimesh.load(comfy.saved_glb(result, "3"), force="mesh", process=False)
+    image = np.asarray(geometry.visual.material.baseColorTexture.convert("RGB"))
+    uv = np.c_[geometry.visual.uv[:, 0], 1.0 - geometry.visual.uv[:, 1]]  # trimesh keeps v up
+    c = uv[geometry.faces].mean(1) % 1.0
+    h, w = image.shape[:2]
+    seen = image[(c[:, 1] * h).astype(int).clip(0, h - 1), (c[:, 0] * w).astype(int).clip(0, w - 1)]
+    assert (np.abs(seen.astype(int) - QUADRANTS[entry.colour]) <= 2).all(), np.unique(seen, axis=0)
+    kept = "TEXCOORD_1" if "texcoord_1" in entry.name else "TEXCOORD_0"
+    assert f"UVs: the file's {kept}" in comfy.log_tail(400)
