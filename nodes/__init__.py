@@ -1,7 +1,7 @@
 """ComfyUI adapters of the FlashTex library, one module per step."""
 
 from .bake_uv import BakeUV
-from .batch_cleanup import register as register_routes
+from .batch_cleanup import register as register_cleanup
 from .environment import EnvironmentLightNode
 from .export_glb import ExportGLB
 from .export_views import ExportViews
@@ -20,6 +20,7 @@ from .sds_optimize_legacy import SDSOptimizeLegacy
 from .stage2_settings import Stage2SettingsNode
 from .text_encode import TextEncode
 from .turntable import RenderTurntable
+from .upload_zip import register as register_zip_upload
 from .views import Views
 
 NODES = [
@@ -46,4 +47,5 @@ NODES = [
     RenderTurntable,
 ]
 
-register_routes()
+register_cleanup()
+register_zip_upload()

@@ -1,20 +1,18 @@
 """``POST /flashtex/cleanup``: a batch run removes the files it left on this server, only those.
 
-Body ``{"files": ["input:3d/<name>", "output:flashtex/batch/<name>", ...]}``; reply ``{"removed",
-"missing", "refused"}`` (each a list of the entries). Which files may go is decided by
-:func:`flashtex.core.batch_files.removable`: nothing outside ``input/3d`` and
-``output/flashtex/batch`` is ever touched.
+Body ``{"files": ["input:3d/<name>", "input:3d/<zip folder>/", "output:flashtex/batch/<name>",
+...]}``; reply ``{"removed", "missing", "refused"}`` (each a list of the entries). Which files may
+go is decided by :func:`flashtex.core.batch_files.remove_batch_file`: nothing outside ``input/3d``
+and ``output/flashtex/batch`` is ever touched, and a folder only when the pack unpacked it.
 """
 
 from __future__ import annotations
-
-import os
 
 import folder_paths
 from aiohttp import web
 from server import PromptServer
 
-from ..flashtex.core.batch_files import removable
+from ..flashtex.core.batch_files import remove_batch_file
 from ..flashtex.core.paths import PathError
 
 
@@ -31,15 +29,9 @@ async def cleanup(request: web.Request) -> web.Response:
     reply: dict[str, list[str]] = {"removed": [], "missing": [], "refused": []}
     for entry in files:
         try:
-            path = removable(entry, roots)
+            reply["removed" if remove_batch_file(entry, roots) else "missing"].append(entry)
         except PathError:
             reply["refused"].append(entry)
-            continue
-        try:
-            os.remove(path)
-            reply["removed"].append(entry)
-        except FileNotFoundError:
-            reply["missing"].append(entry)
     return web.json_response(reply)
 
 

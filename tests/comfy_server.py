@@ -188,6 +188,21 @@ class ComfyServer(ComfyProcess):
         body = r.json()
         return f"{body['subfolder']}/{body['name']}" if body.get("subfolder") else body["name"]
 
+    def upload_zip(self, path: Path) -> requests.Response:
+        """POST an asset zip to the pack's /flashtex/upload_zip, as its upload button does."""
+        with open(path, "rb") as f:
+            return requests.post(
+                self.url + "/flashtex/upload_zip", files={"file": (path.name, f)}, timeout=120
+            )
+
+    def upload_mesh(self, path: Path) -> str:
+        """The name LoadMesh takes for a corpus file: a mesh uploaded, or a zip unpacked."""
+        if path.suffix.lower() != ".zip":
+            return self.upload(path)
+        reply = self.upload_zip(path)
+        assert reply.status_code == 200, reply.text
+        return reply.json()["name"]
+
     def images(self, result: PromptResult, node: str) -> list:
         """The images a node of a finished prompt showed (PreviewImage/SaveImage), as (H, W, 3)
         float32 arrays in [0, 1], fetched through ``GET /view`` as the frontend does."""

@@ -5,8 +5,10 @@
 // prints one JSON object on stdout (the screenshots go to --out).
 //
 //   node tests/frontend_upload.js --url URL --workflow FILE.json --mesh FILE --out DIR [--set JSON]
-//        [--drop NAME] [--upload-only] [--timeout SECONDS (600)]
+//        [--drop NAME] [--upload-only] [--expect SUFFIX] [--timeout SECONDS (600)]
 //
+// --expect: the end of the widget's value once uploaded (default: the file's name; an asset
+// zip selects the mesh inside it).
 // --drop NAME: also drop the mesh on the canvas as a file called NAME (a LoadMesh node is made).
 // --set: {"NodeType": {"widget": value}} applied after loading (smaller sizes for 2 CPU cores).
 'use strict';
@@ -27,6 +29,7 @@ function parseArgs(argv) {
     else if (a === '--set') args.set = JSON.parse(argv[++i]);
     else if (a === '--upload-only') args.uploadOnly = true;
     else if (a === '--drop') args.drop = argv[++i];
+    else if (a === '--expect') args.expect = argv[++i];
     else if (a === '--timeout') args.timeoutS = Number(argv[++i]);
   }
   return args;
@@ -145,7 +148,7 @@ async function main() {
     ]);
     result.chooser_accepts = await chooser.element().getAttribute('accept');
     await chooser.setFiles(args.mesh);
-    const want = path.basename(args.mesh);
+    const want = args.expect || path.basename(args.mesh);
     await page.waitForFunction(
       (name) => {
         const node = window.app.graph.nodes.find((n) => n.type === 'FlashTexLoadMesh');

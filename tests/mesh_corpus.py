@@ -492,6 +492,31 @@ def write_texture_transform(d: Path) -> Path:
     return g.glb(d / "texture_transform.glb")
 
 
+def write_gltf_zip(d: Path, name: str = "asset_gltf.zip") -> Path:
+    """A download as Sketchfab gives it: chair/scene.gltf, its scene.bin and a texture under
+    chair/textures/, with macOS clutter beside them (``__MACOSX/``, ``.DS_Store``)."""
+    import zipfile
+
+    v, n, uv, f = box()
+    g = Gltf()
+    prim = g.primitive(v, f, n, uv.astype(np.float32))
+    g.doc["images"] = [{"uri": "textures/base.png"}]
+    g.doc["textures"] = [{"source": 0}]
+    g.doc["materials"] = [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}]
+    prim["material"] = 0
+    g.scene([g.node(mesh=g.mesh([prim]))])
+    g.blob += b"\0" * (-len(g.blob) % 4)
+    g.doc["buffers"] = [{"byteLength": len(g.blob), "uri": "scene.bin"}]
+    path = d / name
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("chair/scene.gltf", json.dumps(g.doc, indent=1))
+        z.writestr("chair/scene.bin", bytes(g.blob))
+        z.writestr("chair/textures/base.png", quadrant_png())
+        z.writestr("__MACOSX/chair/._scene.gltf", b"\0\5\26\7")
+        z.writestr("chair/.DS_Store", b"junk")
+    return path
+
+
 def write_obj_star(d: Path) -> Path:
     v, polygons, _ = star_prism()
     lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in v]
@@ -686,6 +711,7 @@ CORPUS = [
     CorpusFile("two_uv_sets.glb", write_two_uv_sets, BOX_AREA),
     CorpusFile("base_color_texcoord_1.glb", write_base_color_on_texcoord_1, BOX_AREA, colour="bottom right"),
     CorpusFile("texture_transform.glb", write_texture_transform, BOX_AREA, colour="bottom right"),
+    CorpusFile("asset_gltf.zip", write_gltf_zip, BOX_AREA),
     CorpusFile("star_prism.obj", write_obj_star, STAR_PRISM_AREA),
     CorpusFile("star_relative.obj", write_obj_relative_star, STAR_CAP_AREA),
     CorpusFile("repeated_loop.obj", write_obj_repeated_loop, REPEATED_LOOP_AREA),

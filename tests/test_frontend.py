@@ -252,3 +252,38 @@ def test_upload_button_to_the_glb_in_preview3d(upload_server, tmp_path):
     )
     changed = float((np.abs(after - before) > 30).mean())
     assert changed > 0.05, f"Preview3D looks the same after the run ({changed:.1%} of it changed)"
+
+
+def test_an_asset_zip_through_the_upload_button_unpacks_and_selects_its_mesh(upload_server, tmp_path):
+    """A glTF download as artists get it (scene.gltf, scene.bin and a texture in one zip), picked
+    in LoadMesh's file chooser: unpacked into one folder under input/3d, its mesh selected."""
+    missing = _browser_missing()
+    if missing:
+        if os.environ.get("FLASHTEX_REQUIRE_BROWSER"):
+            pytest.fail(f"FLASHTEX_REQUIRE_BROWSER is set but {missing} is missing; run scripts/setup.sh")
+        pytest.skip(f"no headless browser: {missing} missing")
+    import hashlib
+
+    from mesh_corpus import write_gltf_zip
+
+    archive = write_gltf_zip(tmp_path, f"chair_{tmp_path.name[-6:]}.zip")
+    folder = f"{archive.stem}_{hashlib.sha256(archive.read_bytes()).hexdigest()[:8]}"
+    unpacked = upload_server.input_dir / "3d" / folder
+    assert not unpacked.exists()  # the "before"
+    cmd = ["node", str(UPLOAD_SCRIPT), "--url", upload_server.url, "--out", str(tmp_path / "shots")]
+    cmd += ["--mesh", str(archive), "--workflow", str(REPO / "workflows" / "flashtex_reference_images.json")]
+    cmd += ["--upload-only", "--expect", f"{folder}/chair/scene.gltf"]
+    run = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=REPO, check=False)
+    lines = run.stdout.strip().splitlines()
+    assert lines, run.stderr[-3000:]
+    result = json.loads(lines[-1])
+    assert "fatal" not in result, result["fatal"] + run.stderr[-2000:]
+    assert ".zip" in result["chooser_accepts"]
+    assert result["widget_value"] == f"3d/{folder}/chair/scene.gltf"
+    assert sorted(p.name for p in unpacked.rglob("*") if p.is_file()) == [
+        ".flashtex-zip",
+        "base.png",
+        "scene.bin",
+        "scene.gltf",
+    ]
+    assert not list((upload_server.input_dir / "3d").glob(".flashtex-*"))  # no spool or half folder left

@@ -2,14 +2,17 @@
 // EnvironmentLight (.hdr / .exr) and LoadReferenceViews (a sheet of views, a camera rig), and a
 // mesh file dropped on the canvas becomes a LoadMesh node.
 // Plain JavaScript, nothing to build. Files go through ComfyUI's own POST /upload/image into
-// input/3d/ (the server refuses paths that leave the folder); LoadMesh checks size and face limits
-// when it runs.
+// input/3d/ (the server refuses paths that leave the folder); an asset .zip goes to the pack's
+// POST /flashtex/upload_zip, which checks it and unpacks it into one folder there; LoadMesh checks
+// size and face limits when it runs.
 import { app } from "../../scripts/app.js";
 import { api } from "../../scripts/api.js";
 
 const MESH = [".glb", ".gltf", ".obj", ".ply", ".stl"];
 // What a .gltf or .obj may refer to by name: uploaded beside it, under the same names.
 const SIDECARS = [".bin", ".mtl", ".png", ".jpg", ".jpeg", ".webp", ".ktx2"];
+// A download as artists get it: the mesh and its sidecars in one zip.
+const ZIP = [".zip"];
 const HDR = [".hdr", ".exr"];
 const IMAGES = [".png", ".jpg", ".jpeg", ".webp"];
 const RIGS = [".json", ".glb", ".gltf"];
@@ -17,7 +20,9 @@ const SUBFOLDER = "3d";
 
 // Per node type, one button per file widget.
 const UPLOADERS = {
-  FlashTexLoadMesh: [{ widget: "mesh_file", label: "upload mesh", accept: [...MESH, ...SIDECARS], main: MESH }],
+  FlashTexLoadMesh: [
+    { widget: "mesh_file", label: "upload mesh", accept: [...MESH, ...SIDECARS, ...ZIP], main: [...MESH, ...ZIP] },
+  ],
   FlashTexEnvironmentLight: [{ widget: "environment", label: "upload environment", accept: HDR, main: HDR }],
   FlashTexLoadReferenceViews: [
     { widget: "sheet", label: "upload sheet", accept: IMAGES, main: IMAGES },
@@ -39,6 +44,18 @@ async function uploadFile(file, overwrite) {
   }
   const data = await response.json();
   return data.subfolder ? `${data.subfolder}/${data.name}` : data.name;
+}
+
+// An asset zip: unpacked on the server, the name of the mesh inside it back.
+async function uploadZip(file) {
+  const body = new FormData();
+  body.append("file", file);
+  const response = await api.fetchApi("/flashtex/upload_zip", { method: "POST", body });
+  const data = await response.json().catch(() => ({}));
+  if (response.status !== 200) {
+    throw new Error(data.error || `${file.name}: the server refused the zip (${response.status})`);
+  }
+  return data.name;
 }
 
 // The server's current list for the combo (it lists input/ when asked), so a new file shows up.
@@ -65,7 +82,7 @@ async function uploadTo(node, files, which = 0) {
   const overwrite = accepted.length > 1;
   let selected = null;
   for (const file of accepted) {
-    const name = await uploadFile(file, overwrite);
+    const name = ZIP.includes(ext(file.name)) ? await uploadZip(file) : await uploadFile(file, overwrite);
     if (selected === null && cfg.main.includes(ext(file.name))) selected = name;
   }
   const widget = await refreshOptions(node, cfg.widget);
@@ -120,7 +137,7 @@ app.registerExtension({
       "drop",
       async (event) => {
         const files = Array.from(event.dataTransfer?.files || []);
-        if (!files.some((f) => MESH.includes(ext(f.name)))) return;
+        if (!files.some((f) => [...MESH, ...ZIP].includes(ext(f.name)))) return;
         event.preventDefault();
         event.stopImmediatePropagation();
         const node = window.LiteGraph.createNode("FlashTexLoadMesh");

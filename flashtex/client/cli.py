@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..mesh.header import MESH_EXTENSIONS
+from ..mesh.header import UPLOAD_EXTENSIONS
 from .http import DEFAULT_URL
 from .jobs import MAX_SEED
 from .workflow import DEFAULT_WORKFLOW
@@ -30,7 +30,9 @@ server's /object_info before anything is queued, and an empty cell keeps the wor
 A row that cannot run (missing or unreadable mesh, bad seed, a bad setting) is reported in the
 summary and the manifest, and the other rows still run.
 
-Each job's mesh (and files) is uploaded to the server's input/3d, a copy of the workflow is patched (LoadMesh
+Each job's mesh (and files) is uploaded to the server's input/3d (a mesh given as an asset .zip, a glTF
+with its .bin and textures or an OBJ with its .mtl, is unpacked there into one folder and its mesh
+used), a copy of the workflow is patched (LoadMesh
 mesh_file; nodes titled "Positive prompt"/"Negative prompt"; KSampler/SDSOptimize/HashGridTexture
 seeds; ExportGLB filename_prefix flashtex/batch/<job id>) and queued on the server with the
 shortest queue. The GLBs land in OUT as <mesh>_<id>.glb (--name sets the pattern);
@@ -103,7 +105,9 @@ def add_texture(sub) -> None:
         epilog=TEXTURE_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    tex.add_argument("mesh", help=f"mesh file ({', '.join(MESH_EXTENSIONS)})")
+    tex.add_argument(
+        "mesh", help=f"mesh file ({', '.join(UPLOAD_EXTENSIONS)}: an asset zip is unpacked on the server)"
+    )
     tex.add_argument("prompt", help="what the texture should look like")
     tex.add_argument("-o", "--output", required=True, help="GLB file to write")
     tex.add_argument("--server", default=DEFAULT_URL, help=f"ComfyUI address (default {DEFAULT_URL})")

@@ -10,6 +10,7 @@ It speaks the same endpoints the ComfyUI frontend uses::
     GET  /object_info    every node's inputs, with the options of each combo (model files, ...)
     GET  /queue          {"queue_running": [...], "queue_pending": [...]}, items [number, prompt id, ...]
     GET  /internal/folder_paths   {folder name: [paths]}, where the server looks for model files
+    POST /flashtex/upload_zip     (the pack's) multipart ``file`` = an asset zip -> {"name", "meshes"}
     POST /queue          {"delete": [prompt ids]}
     POST /interrupt      {"prompt_id": id} stops that prompt if it is running
 
@@ -139,6 +140,10 @@ class ExecutionFailed(ComfyError):
         self.prompt_id = prompt_id
         self.details = details
         super().__init__(format_execution_error(details))
+
+
+class UploadRefused(ComfyError):
+    """The server refused an upload for what the file is (an unsafe or meshless zip): permanent."""
 
 
 class PromptTimeout(ComfyError, TimeoutError):
@@ -317,6 +322,40 @@ class ComfyClient:
             raise ComfyError(f"upload of {path.name} to {self.url}: unexpected reply {reply!r}")
         sub = reply.get("subfolder") or ""
         return f"{sub.strip('/')}/{reply['name']}" if sub else reply["name"]
+
+    def upload_zip(self, path: str | os.PathLike) -> dict:
+        """``POST /flashtex/upload_zip`` (the pack's route): an asset zip unpacked into
+        ``input/3d/<stem>_<digest>/`` on the server.
+
+        Returns ``{"name": "3d/<folder>/<mesh>", "meshes": [...], "files": n}``; ``name`` is what
+        LoadMesh takes.
+
+        Raises:
+            UploadRefused: the server's words for a zip it will not unpack (an entry outside its
+                folder, a link, a bomb, no mesh inside).
+        """
+        path = Path(path)
+        boundary = "----flashtex" + uuid.uuid4().hex
+        quoted = path.name.replace("\\", "_").replace('"', "%22").replace("\r", "").replace("\n", "")
+        body = (
+            f'--{boundary}\r\nContent-Disposition: form-data; name="file"; filename="{quoted}"\r\n'
+            "Content-Type: application/zip\r\n\r\n".encode()
+            + path.read_bytes()
+            + f"\r\n--{boundary}--\r\n".encode()
+        )
+        headers = {"Content-Type": f"multipart/form-data; boundary={boundary}"}
+        status, data = self._request("POST", "/flashtex/upload_zip", body=body, headers=headers)
+        try:
+            reply = json.loads(data) if data else None
+        except ValueError:
+            reply = None
+        if status == 404:
+            raise ComfyError(f"{self.url} has no /flashtex/upload_zip: update the FlashTex pack there")
+        if status == 400 and isinstance(reply, dict) and isinstance(reply.get("error"), str):
+            raise UploadRefused(f"{self.url}: {reply['error']}")
+        if status >= 400 or not isinstance(reply, dict) or not isinstance(reply.get("name"), str):
+            raise ComfyError(f"upload of {path.name} to {self.url}: HTTP {status}: {data[:300]!r}")
+        return reply
 
     def cleanup(self, files: list[str]) -> dict:
         """``POST /flashtex/cleanup`` (the pack's route): remove files a batch left here.

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..mesh.header import MESH_EXTENSIONS
+from ..mesh.header import UPLOAD_EXTENSIONS
 from .settings import Setting, split_key
 
 FILE_COLUMNS = {
@@ -230,7 +230,7 @@ def _job_from_row(row: dict, line: int, base: Path) -> Job:
     if not mesh_text:
         problems.append("no mesh")
     else:
-        mesh = _job_file("mesh", mesh_text, MESH_EXTENSIONS, base, problems)
+        mesh = _job_file("mesh", mesh_text, UPLOAD_EXTENSIONS, base, problems)
     files = []
     for column, suffixes in FILE_COLUMNS.items():
         text = row.get(column).strip() if isinstance(row.get(column), str) else ""

@@ -11,7 +11,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..core.paths import file_digest
-from .http import ComfyClient, ComfyError, ExecutionFailed, PromptRejected, PromptTimeout, output_files
+from .http import (
+    ComfyClient,
+    ComfyError,
+    ExecutionFailed,
+    PromptRejected,
+    PromptTimeout,
+    UploadRefused,
+    output_files,
+)
 from .jobs import Job
 from .names import upload_name
 from .progress import ProgressFeed
@@ -47,13 +55,28 @@ class Uploads:
         self._done: dict[tuple[str, str], tuple[threading.Lock, list[str]]] = {}
 
     def upload(self, client: ComfyClient, path: Path, name: str) -> str:
-        """The name LoadMesh takes for ``path`` uploaded to ``client``'s server as ``name``."""
+        """The name LoadMesh takes for ``path`` uploaded to ``client``'s server as ``name``; an
+        asset ``.zip`` is unpacked there (``POST /flashtex/upload_zip``) and its mesh named."""
         with self._lock:
             lock, result = self._done.setdefault((client.url, name), (threading.Lock(), []))
         with lock:
             if not result:
-                result.append(client.upload_file(path, subfolder=UPLOAD_SUBFOLDER, name=name))
+                if path.suffix.lower() == ".zip":
+                    result.append(client.upload_zip(path)["name"])
+                else:
+                    result.append(client.upload_file(path, subfolder=UPLOAD_SUBFOLDER, name=name))
             return result[0]
+
+
+def left_entry(path: Path, name: str) -> str:
+    """The cleanup entry of an upload: the file, or for a zip the folder it was unpacked into.
+
+    >>> left_entry(Path("chair.zip"), "3d/chair_0123abcd/scene/chair.gltf")
+    'input:3d/chair_0123abcd/'
+    """
+    if path.suffix.lower() == ".zip":
+        return "input:" + "/".join(name.split("/")[:2]) + "/"
+    return f"input:{name}"
 
 
 def is_permanent(exc: BaseException) -> bool:
@@ -61,7 +84,7 @@ def is_permanent(exc: BaseException) -> bool:
     errors: bad values, a missing model), a node that raised on its input (a junk or NaN mesh),
     a workflow with nowhere to put the job's values. A server that went away, a timeout, an
     out-of-memory or an interrupted prompt may go another way next time."""
-    if isinstance(exc, PromptRejected | WorkflowError):
+    if isinstance(exc, PromptRejected | WorkflowError | UploadRefused):
         return True
     if isinstance(exc, ExecutionFailed):
         return str(exc.details.get("exception_type") or "") in _INPUT_EXCEPTIONS
@@ -123,7 +146,7 @@ def run_job(
             uploads = uploads or Uploads()
             digest = digest or file_digest(job.mesh, whole=True)
             name = uploads.upload(client, job.mesh, upload_name(job.mesh, digest))
-            leave(f"input:{name}")
+            leave(left_entry(job.mesh, name))
             files = {}
             for column, path in job.files:
                 files[column] = uploads.upload(client, path, upload_name(path, file_digest(path, whole=True)))

@@ -9,7 +9,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from ..core.paths import file_digest
-from ..mesh.header import MESH_EXTENSIONS
+from ..mesh.header import UPLOAD_EXTENSIONS
 from .http import DEFAULT_URL, ComfyClient, ServerAccess
 from .jobs import FILE_COLUMNS, Job
 from .model_files import check_workflow, format_problems
@@ -62,8 +62,8 @@ def run_texture(
     mesh = Path(mesh).expanduser().resolve()
     if not mesh.is_file():
         raise ValueError(f"mesh {mesh} not found")
-    if not mesh.name.lower().endswith(MESH_EXTENSIONS):
-        raise ValueError(f"{mesh.name} is not a {'/'.join(e[1:] for e in MESH_EXTENSIONS)} file")
+    if not mesh.name.lower().endswith(UPLOAD_EXTENSIONS):
+        raise ValueError(f"{mesh.name} is not a {'/'.join(e[1:] for e in UPLOAD_EXTENSIONS)} file")
     cells = []
     for text in settings or []:
         key, eq, value = text.partition("=")

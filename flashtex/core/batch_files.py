@@ -1,7 +1,9 @@
 """The server files a batch run may remove when it cleans up after itself, and only those.
 
 A run uploads meshes (and a glTF's buffers), reference sheets, rigs and environment maps to
-``input/3d``, and ExportGLB leaves its GLBs in ``output/flashtex/batch``. Cleaning up names each
+``input/3d``, or unpacks an asset zip into a folder there (named ``input:3d/<folder>/``, and only
+removable when it holds :data:`ZIP_MARKER`, which the unpacking writes), and ExportGLB leaves its
+GLBs in ``output/flashtex/batch``. Cleaning up names each
 file as ``input:<path>`` or ``output:<path>`` relative to ComfyUI's input or output folder;
 anything outside those two subfolders, or of another kind, is refused, so a cleanup request can
 never reach the user's own files.
@@ -10,8 +12,11 @@ never reach the user's own files.
 from __future__ import annotations
 
 import os
+import shutil
 
 from .paths import PathError, resolve_inside
+
+ZIP_MARKER = ".flashtex-zip"  # in every folder the pack unpacked an asset zip into
 
 BATCH_FOLDERS = {"input": "3d", "output": os.path.join("flashtex", "batch")}
 BATCH_SUFFIXES = {
@@ -64,3 +69,30 @@ def removable(entry: str, roots: dict[str, str]) -> str:
         where = f"{kind}/{BATCH_FOLDERS[kind].replace(os.sep, '/')}"
         raise PathError(f"{entry!r} is not a file a batch leaves ({where})")
     return full
+
+
+def remove_batch_file(entry: str, roots: dict[str, str]) -> bool:
+    """Remove what ``entry`` names (a file, or a folder an asset zip was unpacked into): True
+    when removed, False when it was not there.
+
+    Raises:
+        PathError: what :func:`removable` refuses, or a folder the pack did not unpack.
+    """
+    if entry.startswith("input:") and entry.endswith("/"):
+        kind, _, relative = entry.rstrip("/").partition(":")
+        folder = resolve_inside(roots[kind], BATCH_FOLDERS[kind])
+        full = resolve_inside(roots[kind], relative)
+        if os.path.dirname(full) != folder:
+            raise PathError(f"{entry!r} is not a folder a batch leaves (input/3d/<folder>/)")
+        if not os.path.isdir(full):
+            return False
+        if not os.path.isfile(os.path.join(full, ZIP_MARKER)) or os.path.islink(full):
+            raise PathError(f"{entry!r} was not unpacked by FlashTex from a zip: it is left alone")
+        shutil.rmtree(full)
+        return True
+    path = removable(entry, roots)
+    try:
+        os.remove(path)
+    except FileNotFoundError:
+        return False
+    return True

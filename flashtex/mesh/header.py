@@ -17,6 +17,8 @@ from .glb import read_glb_json
 
 # The mesh files the pack loads (here, so the torch-free client can name them too).
 MESH_EXTENSIONS = (".glb", ".gltf", ".obj", ".ply", ".stl")
+# What a mesh upload may be: a mesh file, or an asset zip holding one (flashtex.mesh.asset_zip).
+UPLOAD_EXTENSIONS = (*MESH_EXTENSIONS, ".zip")
 _CHUNK = 1 << 24
 _PLY_FACES = re.compile(rb"^element\s+face\s+(\d+)\s*$", re.MULTILINE)
 

@@ -242,6 +242,11 @@ def load_mesh(
     check_range("crease_angle_deg", crease_angle_deg, 0.0, 180.0)
     path = os.fspath(path)
     ext = os.path.splitext(path)[1].lower()
+    if ext == ".zip":
+        raise MeshError(
+            f"{os.path.basename(path)!r} is a zip: upload it with LoadMesh's upload button (or the "
+            "client), which unpacks it into a folder of input/3d, and choose the mesh inside it"
+        )
     if ext not in MESH_EXTENSIONS:
         raise MeshError(f"unsupported file type {ext!r}; use one of {', '.join(MESH_EXTENSIONS)}")
     if not os.path.isfile(path):

@@ -23,6 +23,7 @@ from mesh_corpus import (
     write_obj_star,
 )
 
+from flashtex.mesh.asset_zip import unpack_asset_zip
 from flashtex.mesh.load import load_mesh
 from flashtex.mesh.polygons import ear_clip, polygon_normal, triangulate_polygons
 from flashtex.mesh.triangle_mesh import Mesh, MeshError
@@ -46,11 +47,20 @@ def corpus_dir(tmp_path_factory):
     return d
 
 
+def corpus_mesh(path):
+    """The mesh file of a corpus entry: itself, or for an asset zip the mesh it unpacks to."""
+    if path.suffix != ".zip":
+        return path
+    root = path.parent / "unpacked"
+    root.mkdir(exist_ok=True)
+    return root / unpack_asset_zip(path, root).mesh
+
+
 @pytest.mark.parametrize("entry", [c for c in CORPUS if c.area is not None], ids=lambda c: c.name)
 def test_valid_files_give_their_true_area(corpus_dir, entry):
     if not _present(entry):
         pytest.skip(f"{entry.needs} is not installed")
-    mesh = load_mesh(corpus_dir / entry.name)
+    mesh = load_mesh(corpus_mesh(corpus_dir / entry.name))
     assert world_area(mesh) == pytest.approx(entry.area, rel=0.005)
 
 

@@ -36,7 +36,11 @@ def uploaded(comfy, tmp_path_factory):
             names[entry.name] = f"3d/{entry.name}"
     for path in sorted(d.iterdir()):
         if path.is_file():
-            assert comfy.upload(path) in (f"3d/{path.name}",)
+            name = comfy.upload_mesh(path)
+            if path.suffix == ".zip":  # unpacked into its folder, the mesh inside it selected
+                names[path.name] = name
+            else:
+                assert name == f"3d/{path.name}"
     return names
 
 
