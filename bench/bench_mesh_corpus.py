@@ -3,15 +3,23 @@
     .venv/bin/python bench/bench_mesh_corpus.py [--samples 4000] [--work DIR]
 
 1. ``tests/mesh_corpus.py`` writes the corpus (Draco, meshopt, quantized, strips, fans, concave
-   OBJ/PLY polygons, mirrored and instanced nodes, 32-bit indices, two UV sets, broken files).
-2. A fresh ComfyUI server takes each file as an artist gives it: uploaded to ``input/3d``,
-   LoadMesh -> ProceduralTexture -> BakeUV (512) -> ExportGLB. Broken files must fail in LoadMesh.
+   OBJ/PLY polygons and faces with holes, mirrored and instanced nodes, 32-bit indices, two UV
+   sets, a base colour on TEXCOORD_1, a texture transform, an asset zip, broken files).
+2. A fresh ComfyUI server takes each file as an artist gives it: uploaded to ``input/3d`` (a zip
+   through ``/flashtex/upload_zip``), LoadMesh -> ProceduralTexture -> BakeUV (512) -> ExportGLB.
+   Broken files must fail in LoadMesh. Textured files also go LoadMesh -> MeshMaterial ->
+   ExportGLB.
 3. Blender (``.venv-blender``, ``scripts/setup_blender.sh``) imports the source and the export
-   (``bench/blender_geometry.py``): surface area of each and the mean distance between them.
-4. The Khronos validator checks every export.
+   (``bench/blender_geometry.py``): surface area of each and the mean distance between them. For a
+   zip, the source is the mesh the server unpacked.
+4. For the textured files, Blender draws the base colour of the source and of MeshMaterial's
+   export (``bench/blender_colour.py``, Cycles, three views); a control row draws the
+   texture-transform file with its transform removed, what a reader that ignores it shows.
+5. The Khronos validator checks every export.
 
-Prints the pass table (markdown) and writes ``corpus.json`` to the work folder. The six files
-``bench/blender_write_corpus.py`` has Blender's exporters write join the table. A row passes
+Prints the pass table (markdown) and writes ``corpus.json`` to the work folder. The seven files
+``bench/blender_write_corpus.py`` has Blender's exporters write join the table (the seventh,
+``blender_uv.glb``, reads its texture through a second UV map and a texture transform). A row passes
 when the export's area is within 0.5 % of Blender's import of the source (of the file's true
 area where Blender cannot import it), the mean surface distance is at most 0.1 % of the
 bounding-box diagonal, and the GLB has no validator error.
@@ -33,8 +41,11 @@ sys.path[:0] = [str(REPO), str(REPO / "tests")]
 
 from comfy_server import ComfyServer  # noqa: E402
 from gltf_check import validate  # noqa: E402
+from graphs import export_glb, load_mesh, node  # noqa: E402
 from graphs import mesh_to_glb as graph  # noqa: E402
-from mesh_corpus import CORPUS, CorpusFile  # noqa: E402
+from mesh_corpus import CORPUS, CorpusFile, Gltf  # noqa: E402
+
+from flashtex.mesh.glb import split_glb  # noqa: E402
 
 BLENDER_PYTHON = REPO / ".venv-blender" / "bin" / "python"
 
@@ -46,36 +57,86 @@ BLENDER_FILES = (
     "blender.obj",
     "blender.ply",
     "blender.stl",
+    "blender_uv.glb",
 )
 
 
-def through_server(work: Path, names: list[str]) -> tuple[dict[str, Path], dict[str, str]]:
-    """Every file of ``work/src`` uploaded; the exports of ``names`` that LoadMesh took, and its
-    messages for those it refused."""
+def material_graph(mesh_file: str, prefix: str) -> dict:
+    """LoadMesh -> MeshMaterial -> ExportGLB: the file's own textures re-exported."""
+    return {
+        "1": load_mesh(mesh_file),
+        "2": node("FlashTexMeshMaterial", mesh=["1", 0], max_resolution=256),
+        "3": export_glb(["2", 0], prefix),
+    }
+
+
+def through_server(
+    work: Path, names: list[str], textured: list[str]
+) -> tuple[dict[str, Path], dict[str, str], dict[str, Path], dict[str, Path]]:
+    """Every file of ``work/src`` uploaded; the exports of ``names`` that LoadMesh took, its
+    messages for those it refused, MeshMaterial's exports of ``textured``, and the file each
+    upload is on the server (a zip's mesh where it was unpacked)."""
     server = ComfyServer(work / "comfy")
     server.start()
-    exports, errors = {}, {}
+    exports, errors, materials, on_server = {}, {}, {}, {}
     try:
         for path in sorted((work / "src").iterdir()):
             if path.is_file():
-                server.upload(path)
+                on_server[path.name] = server.upload_mesh(path)
         for name in names:
-            result = server.run(graph(f"3d/{name}", f"corpus/{name.replace('.', '_')}"))
+            result = server.run(graph(on_server[name], f"corpus/{name.replace('.', '_')}"))
             if result.ok:
                 exports[name] = server.saved_glb(result, "4")
             else:
                 errors[name] = (result.error or {}).get("exception_message", result.error_text())
+        for name in textured:
+            result = server.run(material_graph(on_server[name], f"corpus/material_{name.replace('.', '_')}"))
+            if result.ok:
+                materials[name] = server.saved_glb(result, "3")
+            else:
+                errors[f"{name} (MeshMaterial)"] = result.error_text()
     finally:
         server.stop()
-    return exports, errors
+    return exports, errors, materials, {k: server.input_dir / v for k, v in on_server.items()}
 
 
-def blender_compare(work: Path, exports: dict[str, Path], samples: int) -> dict[str, dict]:
+def blender_compare(
+    work: Path, exports: dict[str, Path], samples: int, sources: dict[str, Path]
+) -> dict[str, dict]:
     job = work / "blender_job.json"
-    pairs = [[str(work / "src" / name), str(path)] for name, path in exports.items()]
+    pairs = [[str(sources[name]), str(path)] for name, path in exports.items()]
     job.write_text(json.dumps({"pairs": pairs, "samples": samples}))
     subprocess.run([str(BLENDER_PYTHON), str(REPO / "bench" / "blender_geometry.py"), str(job)], check=True)
-    return {Path(r["source"]).name: r for r in json.loads(job.with_suffix(".out.json").read_text())}
+    return dict(zip(exports, json.loads(job.with_suffix(".out.json").read_text()), strict=True))
+
+
+def without_transform(source: Path, dest: Path) -> Path:
+    """The GLB ``source`` with its materials' KHR_texture_transform removed (the control row)."""
+    text, binary = split_glb(source.read_bytes(), source.name)
+    doc = json.loads(text)
+    for material in doc.get("materials", []):
+        material.get("pbrMetallicRoughness", {}).get("baseColorTexture", {}).pop("extensions", None)
+    g = Gltf()
+    g.doc, g.blob = doc, bytearray(binary or b"")
+    return g.glb(dest)
+
+
+def colour_compare(work: Path, materials: dict[str, Path]) -> dict[str, dict]:
+    """Blender's base colour of each textured source against MeshMaterial's export of it, and a
+    control: the transform file without its transform against the same export."""
+    pairs = {name: [str(work / "src" / name), str(path)] for name, path in materials.items()}
+    if "texture_transform.glb" in materials:
+        control = without_transform(work / "src" / "texture_transform.glb", work / "control_no_transform.glb")
+        pairs["control: texture_transform.glb read without its transform"] = [
+            str(control),
+            str(materials["texture_transform.glb"]),
+        ]
+    job = work / "blender_colour_job.json"
+    job.write_text(json.dumps({"pairs": list(pairs.values())}))
+    script = REPO / "bench" / "blender_colour.py"
+    subprocess.run([str(BLENDER_PYTHON), str(script), str(job)], check=True, capture_output=True)
+    rows = json.loads(job.with_suffix(".out.json").read_text())
+    return dict(zip(pairs, rows, strict=True))
 
 
 def main() -> None:
@@ -92,8 +153,12 @@ def main() -> None:
         entry.write(work / "src")
     script = REPO / "bench" / "blender_write_corpus.py"
     subprocess.run([str(BLENDER_PYTHON), str(script), str(work / "src")], check=True, capture_output=True)
-    exports, errors = through_server(work, [c.name for c in present] + list(BLENDER_FILES))
-    blender = blender_compare(work, exports, args.samples)
+    textured = [c.name for c in present if c.colour is not None] + ["blender_uv.glb"]
+    exports, errors, materials, sources = through_server(
+        work, [c.name for c in present] + list(BLENDER_FILES), textured
+    )
+    blender = blender_compare(work, exports, args.samples, sources)
+    colours = colour_compare(work, materials)
     reports = dict(zip(exports, validate(*exports.values()), strict=True)) if exports else {}
     expected = {c.name: c for c in CORPUS}
     expected.update({name: CorpusFile(name, lambda d: d, area=float("nan")) for name in BLENDER_FILES})
@@ -136,7 +201,19 @@ def main() -> None:
         dist = "n/a" if distance is None else f"{100 * distance:.4f}"
         verdict = "yes" if ok else "NO"
         print(f"| {entry.name} | exported | {ratio:.5f} | {what} | {dist} | {errors_k} | {verdict} |")
-    (work / "corpus.json").write_text(json.dumps({"rows": rows, "blender": blender}, indent=1))
+    print("\n| textured file (MeshMaterial's export) | base colour difference (Blender, Cycles) | pass |")
+    print("|---|---|---|")
+    for name, c in colours.items():
+        control = name.startswith("control:")
+        ok = "colour_difference" in c and (
+            c["colour_difference"] > 0.1 if control else c["colour_difference"] < 0.01
+        )
+        rows.append({"file": name, "colour_difference": c.get("colour_difference"), "pass": ok})
+        shown = f"{c['colour_difference']:.4f}" if "colour_difference" in c else c.get("error", "?")
+        print(f"| {name} | {shown} | {'yes' if ok else 'NO'} |")
+    (work / "corpus.json").write_text(
+        json.dumps({"rows": rows, "blender": blender, "colours": colours}, indent=1)
+    )
     print(f"\n{sum(r['pass'] for r in rows)} of {len(rows)} pass; details in {work / 'corpus.json'}")
 
 

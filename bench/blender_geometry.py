@@ -60,6 +60,8 @@ def world_surface() -> tuple[float, np.ndarray, np.ndarray]:
         evaluated.to_mesh_clear()
     if not verts:
         raise ValueError("the import made no mesh object")
+    if not sum(len(t) for t in tris):  # Blender's PLY importer drops faces that repeat a vertex
+        raise ValueError("the import made no faces")
     return area, np.concatenate(verts), np.concatenate(tris)
 
 

@@ -1,5 +1,6 @@
 """The README and docs/*.md match the code: the node reference in docs/nodes.md is what the server
-reports, and everything they point at (workflows, pictures, files, headings, commands) exists."""
+reports, everything they point at (workflows, pictures, files, headings, commands) exists, and
+the figures they quote from a committed bench output (`bench/results/*.md`) are in it."""
 
 from __future__ import annotations
 
@@ -146,3 +147,63 @@ def test_every_pack_node_has_a_description_and_every_input_a_tooltip(comfy):
                 if not opts.get("tooltip"):
                     missing.append(f"{name}.{inp}")
     assert not missing, "no tooltip: " + ", ".join(missing)
+
+
+RESULTS = re.compile(r"`(bench/results/[\w.-]+\.md)`")
+FIGURE = re.compile(r"(?<![\w.])\d+(?:\.\d+)?(?![\w.])")
+
+
+def quoted_results(text: str) -> list[tuple[str, list[str]]]:
+    """Each paragraph that names a committed bench output (`bench/results/X.md`), with the tables
+    that follow it up to the next heading: ``[(results path, [table text, ...]), ...]``."""
+    out = []
+    blocks = re.split(r"\n\s*\n", _prose(text))
+    for i, block in enumerate(blocks):
+        for path in RESULTS.findall(block):
+            tables, sentences = [], [block]
+            for later in blocks[i + 1 :]:
+                if later.lstrip().startswith("#"):
+                    break
+                (tables if later.lstrip().startswith("|") else sentences).append(later)
+            out.append((path, ["\n".join(sentences), *tables]))
+    return out
+
+
+def figures_missing(quoted: str, results: str) -> list[str]:
+    """The figures of ``quoted`` (its tables' numbers, the "N of M pass" of its sentences) that
+    the committed output does not hold."""
+    have = set(FIGURE.findall(results))
+    missing = []
+    for line in quoted.splitlines():
+        if line.lstrip().startswith("|"):
+            if set(line) <= set("|-: "):
+                continue
+            for cell in line.strip().strip("|").split("|")[1:]:  # the first cell names the row
+                missing += [f for f in FIGURE.findall(cell) if f not in have]
+        else:
+            missing += [m for m in re.findall(r"\d+ of \d+ pass", line) if m not in results]
+    return missing
+
+
+def test_figures_quoted_from_committed_bench_outputs_are_in_them():
+    quoted = [(page, path, parts) for page, text in PAGES.items() for path, parts in quoted_results(text)]
+    assert quoted, "no page names a committed bench output"
+    for page, path, parts in quoted:
+        results = REPO / path
+        assert results.is_file(), f"{page.name} quotes {path}, which is not committed"
+        text = results.read_text()
+        for part in parts:
+            missing = figures_missing(part, text)
+            assert not missing, f"{page.name}: figures not in {path}: {missing}"
+
+
+def test_the_figure_check_fails_on_a_changed_figure():
+    page = (REPO / "docs" / "mesh_files.md").read_text()
+    ((path, parts),) = [q for q in quoted_results(page) if q[0].endswith("mesh_corpus.md")]
+    results = (REPO / path).read_text()
+    table = next(p for p in parts if "blender.obj" in p)
+    assert not figures_missing(table, results)
+    assert figures_missing(table.replace("1.00061", "1.00016"), results) == ["1.00016"] * table.count(
+        "1.00061"
+    )
+    assert figures_missing(parts[0].replace("41 of 41 pass", "42 of 42 pass"), results) == ["42 of 42 pass"]

@@ -8,9 +8,11 @@
   instancing) checked and rewritten as a plain GLB; one reason per malformed file. It reads
   through :mod:`~flashtex.mesh.gltf_doc` (the JSON, with errors naming the JSON path),
   :mod:`~flashtex.mesh.gltf_buffers` (buffers, views, accessors), :mod:`~flashtex.mesh.gltf_nodes`
-  (the node tree, instancing) and :mod:`~flashtex.mesh.gltf_materials` (images, materials).
+  (the node tree, instancing), :mod:`~flashtex.mesh.gltf_materials` (images, materials) and
+  :mod:`~flashtex.mesh.gltf_uv` (the UV set a material reads, its texture transform).
+* :mod:`~flashtex.mesh.asset_zip`: an asset zip checked and unpacked into one folder, its mesh found.
 * :mod:`~flashtex.mesh.polygons`, :mod:`~flashtex.mesh.obj_polygons`, :mod:`~flashtex.mesh.ply`:
-  OBJ and PLY polygons ear-clipped as the file means them.
+  OBJ and PLY polygons ear-clipped as the file means them (bridge polygons with holes too).
 * :mod:`~flashtex.mesh.normalize`, :mod:`~flashtex.mesh.normals`, :mod:`~flashtex.mesh.weld`,
   :mod:`~flashtex.mesh.tangents`: what a loaded mesh is made of.
 * :mod:`~flashtex.mesh.unwrap`: xatlas in a child process.
