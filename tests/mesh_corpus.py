@@ -517,14 +517,18 @@ def write_gltf_zip(d: Path, name: str = "asset_gltf.zip") -> Path:
     return path
 
 
+def _write_obj_polygons(path: Path, v: np.ndarray, polygons: list[list[int]], comment: str) -> Path:
+    lines = [f"# {comment}", *(f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in v)]
+    lines += ["f " + " ".join(str(i + 1) for i in p) for p in polygons]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
 def write_obj_star(d: Path) -> Path:
     v, polygons, _ = star_prism()
-    lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in v]
-    lines += ["f " + " ".join(str(i + 1) for i in p) for p in polygons]
-    (d / "star_prism.obj").write_text(
-        "# a 66-sided concave polygon, as CAD exporters write it\n" + "\n".join(lines) + "\n"
+    return _write_obj_polygons(
+        d / "star_prism.obj", v, polygons, "a 66-sided concave polygon, as CAD exporters write it"
     )
-    return d / "star_prism.obj"
 
 
 def write_obj_relative_star(d: Path) -> Path:
@@ -582,12 +586,8 @@ def write_ply_hole(d: Path) -> Path:
 
 def write_obj_washer(d: Path) -> Path:
     v, polygons, _ = star_washer()
-    lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in v]
-    lines += ["f " + " ".join(str(i + 1) for i in p) for p in polygons]
-    (d / "star_washer.obj").write_text(
-        "# caps with a hole, each one bridge polygon (corners 1 and 67 twice)\n" + "\n".join(lines) + "\n"
-    )
-    return d / "star_washer.obj"
+    comment = "caps with a hole, each one bridge polygon (corners 1 and 67 twice)"
+    return _write_obj_polygons(d / "star_washer.obj", v, polygons, comment)
 
 
 def write_ply_star(d: Path) -> Path:
