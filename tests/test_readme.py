@@ -170,18 +170,32 @@ def quoted_results(text: str) -> list[tuple[str, list[str]]]:
 
 
 def figures_missing(quoted: str, results: str) -> list[str]:
-    """The figures of ``quoted`` (its tables' numbers, the "N of M pass" of its sentences) that
-    the committed output does not hold."""
-    have = set(FIGURE.findall(results))
+    """The figures of ``quoted`` that the committed output does not hold: its tables' cells, and
+    the "N of M pass" of its sentences.
+
+    A table row's cells (after the first, which names the row) must each be found on one line of
+    the output, with all the cell's figures, and the cells' lines in order: so a row read along a
+    line of the output and a column read down it (a table printed the other way round) both
+    match, and a figure copied from the wrong line does not.
+    """
+    lines = [set(FIGURE.findall(line)) for line in results.splitlines()]
     missing = []
     for line in quoted.splitlines():
-        if line.lstrip().startswith("|"):
-            if set(line) <= set("|-: "):
-                continue
-            for cell in line.strip().strip("|").split("|")[1:]:  # the first cell names the row
-                missing += [f for f in FIGURE.findall(cell) if f not in have]
-        else:
+        if not line.lstrip().startswith("|"):
             missing += [m for m in re.findall(r"\d+ of \d+ pass", line) if m not in results]
+            continue
+        if set(line) <= set("|-: "):
+            continue
+        at = 0
+        for cell in line.strip().strip("|").split("|")[1:]:
+            figures = set(FIGURE.findall(cell))
+            if not figures:
+                continue
+            found = next((i for i in range(at, len(lines)) if figures <= lines[i]), None)
+            if found is None:
+                missing.append(cell.strip())
+            else:
+                at = found
     return missing
 
 
@@ -203,7 +217,12 @@ def test_the_figure_check_fails_on_a_changed_figure():
     results = (REPO / path).read_text()
     table = next(p for p in parts if "blender.obj" in p)
     assert not figures_missing(table, results)
-    assert figures_missing(table.replace("1.00061", "1.00016"), results) == ["1.00016"] * table.count(
-        "1.00061"
-    )
+    assert figures_missing(table.replace("| 1.00061 |", "| 1.00016 |"), results) == ["1.00016"] * 2
     assert figures_missing(parts[0].replace("41 of 41 pass", "42 of 42 pass"), results) == ["42 of 42 pass"]
+    # A column read down the output (the shading table): a figure from another roughness fails.
+    page = (REPO / "docs" / "benchmarks.md").read_text()
+    ((path, parts),) = [q for q in quoted_results(page) if q[0].endswith("shading_accuracy.md")]
+    results = (REPO / path).read_text()
+    table = next(p for p in parts if "| metal |" in p)
+    assert not figures_missing(table, results)
+    assert figures_missing(table.replace("| 1.2% (0.9%) |", "| 1.1% (0.9%) |"), results) == ["1.1% (0.9%)"]
