@@ -67,6 +67,10 @@ HOSTILE_ZIPS = {
     ),
     "collision": (lambda p: _zip_with(p, ("GOOD.OBJ", b"x")), r"two entries are named 'GOOD\.OBJ'"),
     "file and folder": (lambda p: _zip_with(p, ("good.obj/x.png", b"x")), r"is both a file and a folder"),
+    "name too long": (
+        lambda p: _zip_with(p, ("x" * 300 + ".png", b"x")),
+        r"cannot be written \(File name too long\)",
+    ),
     "no mesh": (lambda p: _zip_only(p, ("readme.txt", b"hi")), r"holds no mesh"),
     "not a zip": (lambda p: p.write_bytes(b"PK\x03\x04 not really") and p, r"is not a zip file"),
 }

@@ -196,6 +196,10 @@ def unpack_asset_zip(
                     _copy(archive, info, dest, name, budget)
                 except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, NotImplementedError) as exc:
                     raise _refuse(name, f"the entry {info.filename!r} does not unpack ({exc})") from exc
+                except OSError as exc:  # a name too long for the disk, a full disk
+                    raise _refuse(
+                        name, f"the entry {info.filename!r} cannot be written ({exc.strerror})"
+                    ) from exc
             with open(os.path.join(temp, MARKER), "w", encoding="utf-8") as f:
                 f.write(f"unpacked by FlashTex from {name}\n")
             try:
