@@ -43,7 +43,8 @@ class LoadMesh(io.ComfyNode):
                     default="built-in: vase",
                     upload=io.UploadType.model,
                     tooltip="A mesh in ComfyUI's input folder (upload one with the button below, or drop "
-                    "it on the canvas), or the built-in sample vase.",
+                    "it on the canvas; a .zip download is unpacked into a folder and its mesh chosen), or "
+                    "the built-in sample vase.",
                 ),
                 io.Combo.Input(
                     "up_axis",
