@@ -80,7 +80,7 @@ def test_csv_errors_name_every_bad_line(tmp_path):
     for expected in (
         "jobs.csv line 3: mesh 'missing.obj' not found",
         "line 4: seed 'seven' is not a whole number",
-        "line 5: mesh 'a.txt' is not a glb/gltf/obj/ply/stl file",
+        "line 5: mesh 'a.txt' is not a glb/gltf/obj/ply/stl/zip file",
         "line 6: no mesh",
         "line 7: seed -3 is outside",
         "line 8: 4 cells for 3 columns",
