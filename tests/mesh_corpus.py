@@ -466,6 +466,16 @@ def write_two_uv_sets(d: Path) -> Path:
     return g.glb(d / "two_uv_sets.glb")
 
 
+def write_partial_uvs(d: Path) -> Path:
+    """Two boxes in one mesh, the first primitive with UVs and the second without: the whole mesh
+    is unwrapped anew."""
+    v, n, uv, f = box()
+    g = Gltf()
+    with_uv, without = g.primitive(v, f, n, uv.astype(np.float32)), g.primitive(v + [3, 0, 0], f, n)
+    g.scene([g.node(mesh=g.mesh([with_uv, without]))])
+    return g.glb(d / "partial_uvs.glb")
+
+
 def write_base_color_on_texcoord_1(d: Path) -> Path:
     """The box whose base colour reads TEXCOORD_1 (the bottom-right quadrant); TEXCOORD_0 points
     at the top-left one."""
@@ -709,6 +719,7 @@ CORPUS = [
     CorpusFile("gpu_instancing.glb", write_gpu_instancing, 3 * BOX_AREA),
     CorpusFile("big_indices.glb", write_big_indices, 100.0),
     CorpusFile("two_uv_sets.glb", write_two_uv_sets, BOX_AREA),
+    CorpusFile("partial_uvs.glb", write_partial_uvs, 2 * BOX_AREA),
     CorpusFile("base_color_texcoord_1.glb", write_base_color_on_texcoord_1, BOX_AREA, colour="bottom right"),
     CorpusFile("texture_transform.glb", write_texture_transform, BOX_AREA, colour="bottom right"),
     CorpusFile("asset_gltf.zip", write_gltf_zip, BOX_AREA),

@@ -218,7 +218,7 @@ def test_the_figure_check_fails_on_a_changed_figure():
     table = next(p for p in parts if "blender.obj" in p)
     assert not figures_missing(table, results)
     assert figures_missing(table.replace("| 1.00061 |", "| 1.00016 |"), results) == ["1.00016"] * 2
-    assert figures_missing(parts[0].replace("41 of 41 pass", "42 of 42 pass"), results) == ["42 of 42 pass"]
+    assert figures_missing(parts[0].replace("42 of 42 pass", "43 of 43 pass"), results) == ["43 of 43 pass"]
     # A column read down the output (the shading table): a figure from another roughness fails.
     page = (REPO / "docs" / "benchmarks.md").read_text()
     ((path, parts),) = [q for q in quoted_results(page) if q[0].endswith("shading_accuracy.md")]

@@ -14,7 +14,6 @@ from mesh_corpus import (
     STAR_HOLE_AREA,
     STAR_PRISM_AREA,
     STAR_WASHER_AREA,
-    Gltf,
     box,
     star,
     star_hole,
@@ -80,12 +79,8 @@ def test_textured_files_map_their_base_colour_through_the_uvs_it_reads(corpus_di
     assert ("KHR_texture_transform applied" in mesh.uv_source) == ("transform" in entry.name)
 
 
-def test_only_some_parts_with_uvs_unwrap_the_whole_mesh_and_say_so(tmp_path):
-    v, n, uv, f = box()
-    g = Gltf()
-    with_uv, without = g.primitive(v, f, n, uv), g.primitive(v + [3, 0, 0], f, n)
-    g.scene([g.node(mesh=g.mesh([with_uv, without]))])
-    mesh = load_mesh(g.glb(tmp_path / "partial.glb"))
+def test_only_some_parts_with_uvs_unwrap_the_whole_mesh_and_say_so(corpus_dir):
+    mesh = load_mesh(corpus_dir / "partial_uvs.glb")
     assert mesh.v_uv is None
     assert mesh.uv_source.startswith("none kept: 1 of 2 parts have UVs"), mesh.uv_source
 

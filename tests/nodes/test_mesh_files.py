@@ -106,3 +106,12 @@ def test_a_file_texture_keeps_the_uvs_its_base_colour_reads_through_mesh_materia
     assert (np.abs(seen.astype(int) - QUADRANTS[entry.colour]) <= 2).all(), np.unique(seen, axis=0)
     kept = "TEXCOORD_1" if "texcoord_1" in entry.name else "TEXCOORD_0"
     assert f"UVs: the file's {kept}" in comfy.log_tail(400)
+
+
+def test_a_file_where_only_some_parts_have_uvs_is_unwrapped_whole_and_the_log_says_so(comfy, uploaded):
+    result = comfy.run(graph(uploaded["partial_uvs.glb"], "flashtex/corpus_partial_uvs_log"))
+    assert result.ok, result.error_text()
+    log = comfy.log_tail(400)
+    said = "partial_uvs.glb: 24 triangles; UVs: none kept: 1 of 2 parts have UVs in the file"
+    assert said in log, log[-2000:]
+    assert "FlashTex BakeUV: baking 512^2 on one UV set: a new xatlas layout" in log
