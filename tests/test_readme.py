@@ -155,14 +155,16 @@ FIGURE = re.compile(r"(?<![\w.])\d+(?:\.\d+)?(?![\w.])")
 
 def quoted_results(text: str) -> list[tuple[str, list[str]]]:
     """Each paragraph that names a committed bench output (`bench/results/X.md`), with the tables
-    that follow it up to the next heading: ``[(results path, [table text, ...]), ...]``."""
+    that follow it, up to the next heading or paragraph that names something in bench/:
+    ``[(results path, [its sentences, table text, ...]), ...]``."""
     out = []
     blocks = re.split(r"\n\s*\n", _prose(text))
     for i, block in enumerate(blocks):
         for path in RESULTS.findall(block):
             tables, sentences = [], [block]
             for later in blocks[i + 1 :]:
-                if later.lstrip().startswith("#"):
+                prose = not later.lstrip().startswith("|")
+                if later.lstrip().startswith("#") or prose and "bench/" in later:
                     break
                 (tables if later.lstrip().startswith("|") else sentences).append(later)
             out.append((path, ["\n".join(sentences), *tables]))
