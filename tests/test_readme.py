@@ -155,7 +155,8 @@ FIGURE = re.compile(r"(?<![\w.])\d+(?:\.\d+)?(?![\w.])")
 
 def quoted_results(text: str) -> list[tuple[str, list[str]]]:
     """Each paragraph that names a committed bench output (`bench/results/X.md`), with the tables
-    that follow it, up to the next heading or paragraph that names something in bench/:
+    that follow it, up to the next heading or paragraph that names a bench (``bench/...``,
+    ``bench_*.py``):
     ``[(results path, [its sentences, table text, ...]), ...]``."""
     out = []
     blocks = re.split(r"\n\s*\n", _prose(text))
@@ -164,7 +165,7 @@ def quoted_results(text: str) -> list[tuple[str, list[str]]]:
             tables, sentences = [], [block]
             for later in blocks[i + 1 :]:
                 prose = not later.lstrip().startswith("|")
-                if later.lstrip().startswith("#") or prose and "bench/" in later:
+                if later.lstrip().startswith("#") or prose and re.search(r"\bbench[/_]", later):
                     break
                 (tables if later.lstrip().startswith("|") else sentences).append(later)
             out.append((path, ["\n".join(sentences), *tables]))
