@@ -27,7 +27,7 @@ CASE = r"""
 import json, resource, sys, tempfile
 sys.path.insert(0, {repo!r})
 import torch, trimesh
-from flashtex import budget
+from flashtex.core import budget
 from flashtex.mesh.load import load_mesh
 
 def peak():
@@ -52,7 +52,8 @@ else:
     from flashtex.render.cameras import orbit_cameras
     from flashtex.light.builtin import default_light
     from flashtex.texture.procedural import ProceduralField
-    from flashtex.render.gbuffer import RenderMesh, render_light_condition
+    from flashtex.render.gbuffer import RenderMesh
+    from flashtex.render.condition import render_light_condition
     mesh = load_mesh(ball)
     light = default_light()
     field = ProceduralField("checker")
@@ -81,7 +82,7 @@ else:
         from flashtex.texture.bake import ensure_uv
         from flashtex.render.cameras import canonical_cameras
         from flashtex.texture.hashgrid import HashGridConfig, HashGridField
-        from flashtex.stage2.loop import OptimizeConfig
+        from flashtex.stage2.config import OptimizeConfig
         from flashtex.stage2.train import train_texture
         m = ensure_uv(mesh, resolution=512)
         refs = torch.rand(4, n, n, 3)

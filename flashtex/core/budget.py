@@ -24,7 +24,7 @@ CONDITION_BYTES_PER_PIXEL = 120
 SHADED_BYTES_PER_PIXEL = 320
 IMAGE_BYTES_PER_PIXEL = 48
 BAKE_BYTES_PER_TEXEL = 280
-LOAD_BYTES_PER_FACE = 800
+LOAD_BYTES_PER_FACE = 1200
 TRAIN_BYTES_PER_PIXEL = 2048
 
 
@@ -79,7 +79,7 @@ def mesh_load_bytes(num_faces: int) -> int:
 
     Example:
         >>> mesh_load_bytes(1_000_000) // 2**20
-        762
+        1144
     """
     return LOAD_BYTES_PER_FACE * num_faces
 
