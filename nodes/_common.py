@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import os
 from collections.abc import Callable, Iterator
 
 import torch
@@ -29,6 +30,22 @@ def input_file_digest(name: str) -> str:
         return file_digest(resolve_inside(folder_paths.get_input_directory(), name))
     except (OSError, ValueError):
         return ""
+
+
+def input_file_problem(name: str) -> str | None:
+    """Why ``name`` is not a file in ComfyUI's input folder, with the fix, or None when it is
+    (what a loader's ``validate_inputs`` says, after its node's name)."""
+    import folder_paths
+
+    from ..flashtex.core.paths import resolve_inside
+
+    try:
+        path = resolve_inside(folder_paths.get_input_directory(), name)
+    except ValueError as exc:
+        return f"{exc}; choose a file from the list or upload one"
+    if not os.path.isfile(path):
+        return f"{name!r} is not in the input folder; upload it first"
+    return None
 
 
 @contextlib.contextmanager

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import logging
-import os
 
 import folder_paths
 from comfy_api.latest import io
@@ -15,7 +14,7 @@ from ..flashtex.mesh.load import load_mesh
 from ..flashtex.mesh.normalize import UP_AXES
 from ..flashtex.mesh.vase import vase_mesh
 from ..flashtex.texture.samples import textured_vase
-from ._common import CATEGORY, MESH, input_file_digest, node_errors
+from ._common import CATEGORY, MESH, input_file_digest, input_file_problem, node_errors
 from ._inputs import check_memory, finite_numbers
 
 NAME = "FlashTex LoadMesh"
@@ -88,13 +87,8 @@ class LoadMesh(io.ComfyNode):
         # Only mesh_file: ComfyUI marks every input this takes when it refuses.
         if mesh_file in BUILT_IN:
             return True
-        try:
-            path = resolve_inside(folder_paths.get_input_directory(), mesh_file)
-        except ValueError as exc:
-            return f"{NAME}: {exc}; choose a file from the list or upload one"
-        if not os.path.isfile(path):
-            return f"{NAME}: {mesh_file!r} is not in the input folder; upload it first"
-        return True
+        problem = input_file_problem(mesh_file)
+        return True if problem is None else f"{NAME}: {problem}"
 
     @classmethod
     def fingerprint_inputs(cls, mesh_file: str, **kwargs) -> str:

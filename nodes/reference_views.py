@@ -3,8 +3,6 @@ views, masks and cameras for SDSOptimize."""
 
 from __future__ import annotations
 
-import os
-
 import folder_paths
 import torch
 from comfy_api.latest import io
@@ -12,7 +10,7 @@ from comfy_api.latest import io
 from ..flashtex.core.paths import list_files, resolve_inside
 from ..flashtex.render.reference_sheet import fit_cameras, load_sheet, reference_views, sample_sheet
 from ..flashtex.render.rig import RIG_EXTENSIONS, read_rig
-from ._common import CATEGORY, MESH, VIEWS, input_file_digest, node_errors
+from ._common import CATEGORY, MESH, VIEWS, input_file_digest, input_file_problem, node_errors
 
 NAME = "FlashTex LoadReferenceViews"
 SAMPLE = "none: sample_views"
@@ -70,14 +68,8 @@ class LoadReferenceViews(io.ComfyNode):
     @classmethod
     def validate_inputs(cls, sheet: str, rig: str) -> bool | str:
         for what, name, keep in (("sheet", sheet, (SAMPLE, BUILT_IN)), ("rig", rig, (VIEWS_INPUT,))):
-            if name in keep:
-                continue
-            try:
-                path = _input(name)
-            except ValueError as exc:
-                return f"{NAME}: {what}: {exc}; choose a file from the list or upload one"
-            if not os.path.isfile(path):
-                return f"{NAME}: {what} {name!r} is not in the input folder; upload it first"
+            if name not in keep and (problem := input_file_problem(name)) is not None:
+                return f"{NAME}: {what}: {problem}"
         return True
 
     @classmethod
