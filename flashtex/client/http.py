@@ -142,6 +142,29 @@ class ExecutionFailed(ComfyError):
         super().__init__(format_execution_error(details))
 
 
+def _multipart(
+    fields: dict[str, str],
+    file_field: str,
+    filename: str,
+    data: bytes,
+    mime: str = "application/octet-stream",
+) -> tuple[bytes, dict[str, str]]:
+    """A ``multipart/form-data`` body of text ``fields`` and one file, and its Content-Type header."""
+    boundary = "----flashtex" + uuid.uuid4().hex
+    quoted = filename.replace("\\", "_").replace('"', "%22").replace("\r", "").replace("\n", "")
+    parts = [
+        f'--{boundary}\r\nContent-Disposition: form-data; name="{key}"\r\n\r\n{value}\r\n'.encode()
+        for key, value in fields.items()
+    ]
+    parts.append(
+        f'--{boundary}\r\nContent-Disposition: form-data; name="{file_field}"; filename="{quoted}"\r\n'
+        f"Content-Type: {mime}\r\n\r\n".encode()
+        + data
+        + f"\r\n--{boundary}--\r\n".encode()
+    )
+    return b"".join(parts), {"Content-Type": f"multipart/form-data; boundary={boundary}"}
+
+
 class UploadRefused(ComfyError):
     """The server refused an upload for what the file is (an unsafe or meshless zip): permanent."""
 
@@ -302,22 +325,9 @@ class ComfyClient:
         ``overwrite`` ComfyUI keeps an existing file of that name and renames the upload.
         """
         path = Path(path)
-        filename = name or path.name
-        boundary = "----flashtex" + uuid.uuid4().hex
-        quoted = filename.replace("\\", "_").replace('"', "%22").replace("\r", "").replace("\n", "")
         fields = {"subfolder": subfolder, "type": type, "overwrite": "true" if overwrite else "false"}
-        parts = [
-            f'--{boundary}\r\nContent-Disposition: form-data; name="{key}"\r\n\r\n{value}\r\n'.encode()
-            for key, value in fields.items()
-        ]
-        parts.append(
-            f'--{boundary}\r\nContent-Disposition: form-data; name="image"; filename="{quoted}"\r\n'
-            "Content-Type: application/octet-stream\r\n\r\n".encode()
-            + path.read_bytes()
-            + f"\r\n--{boundary}--\r\n".encode()
-        )
-        headers = {"Content-Type": f"multipart/form-data; boundary={boundary}"}
-        reply = self._json("POST", "/upload/image", body=b"".join(parts), headers=headers)
+        body, headers = _multipart(fields, "image", name or path.name, path.read_bytes())
+        reply = self._json("POST", "/upload/image", body=body, headers=headers)
         if not isinstance(reply, dict) or "name" not in reply:
             raise ComfyError(f"upload of {path.name} to {self.url}: unexpected reply {reply!r}")
         sub = reply.get("subfolder") or ""
@@ -335,15 +345,7 @@ class ComfyClient:
                 folder, a link, a bomb, no mesh inside).
         """
         path = Path(path)
-        boundary = "----flashtex" + uuid.uuid4().hex
-        quoted = path.name.replace("\\", "_").replace('"', "%22").replace("\r", "").replace("\n", "")
-        body = (
-            f'--{boundary}\r\nContent-Disposition: form-data; name="file"; filename="{quoted}"\r\n'
-            "Content-Type: application/zip\r\n\r\n".encode()
-            + path.read_bytes()
-            + f"\r\n--{boundary}--\r\n".encode()
-        )
-        headers = {"Content-Type": f"multipart/form-data; boundary={boundary}"}
+        body, headers = _multipart({}, "file", path.name, path.read_bytes(), "application/zip")
         status, data = self._request("POST", "/flashtex/upload_zip", body=body, headers=headers)
         try:
             reply = json.loads(data) if data else None

@@ -45,7 +45,7 @@ class UvSource:
         return f"TEXCOORD_{self.texcoord}"
 
     def describe(self) -> str:
-        """Words for a log line: ``TEXCOORD_1 with KHR_texture_transform (offset ..., ...)``."""
+        """Words for a log line: ``TEXCOORD_1``, or ``TEXCOORD_1 with KHR_texture_transform applied``."""
         if self.affine is None:
             return self.attribute
         return f"{self.attribute} with {TRANSFORM} applied"
