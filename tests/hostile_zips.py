@@ -52,6 +52,13 @@ def _encrypted(path: Path) -> Path:
     return path
 
 
+def snapshot(root: Path) -> list[tuple[str, int]]:
+    """Every path under ``root`` with its size (-1 for a folder): take it before, compare after."""
+    return sorted(
+        (str(p.relative_to(root)), p.stat().st_size if p.is_file() else -1) for p in root.rglob("*")
+    )
+
+
 HOSTILE_ZIPS = {
     "escape": (lambda p: _zip_with(p, ("../../evil.obj", b"x")), r"'\.\./\.\./evil\.obj' points outside"),
     "absolute": (lambda p: _zip_with(p, ("/etc/evil.obj", b"x")), r"'/etc/evil\.obj' points outside"),

@@ -119,14 +119,14 @@ def _meshes(paths: list[tuple[str, ...]]) -> list[str]:
     return ["/".join(p) for p in found]
 
 
-def _copy(archive: zipfile.ZipFile, info: zipfile.ZipInfo, dest: str, name: str, budget: list[int]) -> None:
-    """Unpack one member, refusing when it produces more than it declared or than the budget."""
+def _copy(archive: zipfile.ZipFile, info: zipfile.ZipInfo, dest: str, name: str) -> None:
+    """Unpack one member, refusing when it produces more than it declared (the declared sizes
+    were held to the limits, so the whole zip then is too)."""
     with archive.open(info) as src, open(dest, "xb") as out:
         written = 0
         while chunk := src.read(1 << 20):
             written += len(chunk)
-            budget[0] -= len(chunk)
-            if written > info.file_size or budget[0] < 0:
+            if written > info.file_size:
                 raise _refuse(
                     name,
                     f"the entry {info.filename!r} unpacks to more than it declares",
@@ -188,12 +188,11 @@ def unpack_asset_zip(
         temp = os.path.join(os.fspath(root), f".flashtex-unzip-{uuid.uuid4().hex[:12]}")
         os.makedirs(temp)
         try:
-            budget = [limits.max_bytes]
             for parts, info in files.items():
                 dest = os.path.join(temp, *parts)
                 os.makedirs(os.path.dirname(dest), exist_ok=True)
                 try:
-                    _copy(archive, info, dest, name, budget)
+                    _copy(archive, info, dest, name)
                 except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, NotImplementedError) as exc:
                     raise _refuse(name, f"the entry {info.filename!r} does not unpack ({exc})") from exc
                 except OSError as exc:  # a name too long for the disk, a full disk

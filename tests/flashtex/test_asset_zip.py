@@ -4,22 +4,15 @@ from __future__ import annotations
 
 import os
 import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest
-from hostile_zips import HOSTILE_ZIPS
+from hostile_zips import HOSTILE_ZIPS, snapshot
 from mesh_corpus import BOX_AREA, triangle_area, write_gltf_zip
 
 from flashtex.mesh.asset_zip import MARKER, ZipLimits, unpack_asset_zip
 from flashtex.mesh.load import load_mesh
 from flashtex.mesh.triangle_mesh import MeshError
-
-
-def snapshot(root: Path) -> list[tuple[str, int]]:
-    return sorted(
-        (str(p.relative_to(root)), p.stat().st_size if p.is_file() else -1) for p in root.rglob("*")
-    )
 
 
 def world_area(mesh) -> float:

@@ -7,22 +7,15 @@ from __future__ import annotations
 import hashlib
 import json
 import re
-from pathlib import Path
 
 import pytest
 import requests
 import trimesh
 from graphs import mesh_to_glb, model_free_workflow
-from hostile_zips import HOSTILE_ZIPS
+from hostile_zips import HOSTILE_ZIPS, snapshot
 from mesh_corpus import BOX_AREA, triangle_area, write_gltf_zip
 
 from flashtex.cli import main
-
-
-def snapshot(root: Path) -> list[tuple[str, int]]:
-    return sorted(
-        (str(p.relative_to(root)), p.stat().st_size if p.is_file() else -1) for p in root.rglob("*")
-    )
 
 
 def test_a_zip_unpacks_on_the_server_and_its_mesh_runs(comfy, tmp_path):
