@@ -23,24 +23,16 @@ def scene_nodes(
         if "name" in node:
             plain["name"] = str(node["name"])
         if "matrix" in node:
-            plain["matrix"] = _numbers(doc, node, "matrix", 16, path)
+            plain["matrix"] = node_numbers(doc, node, "matrix", 16, path)
         for key, width in (("translation", 3), ("rotation", 4), ("scale", 3)):
             if key in node:
-                plain[key] = _numbers(doc, node, key, width, path)
-        children = doc.get(node, "children", list, path, default=[])
-        for c, child in enumerate(children):
-            if not isinstance(child, int) or isinstance(child, bool) or not 0 <= child < len(source):
-                raise doc.error(
-                    f"{path}.children[{c}]",
-                    f"{child!r} is not a node index (there are {len(source)})",
-                    "re-export it",
-                )
-        plain["children"] = list(children)
+                plain[key] = node_numbers(doc, node, key, width, path)
+        plain["children"] = node_children(doc, node, len(source), path)
         mesh = doc.index(node, "mesh", "meshes", path, default=None)
         if mesh is not None and meshes[mesh] is not None:
             plain["mesh"] = mesh
         nodes.append(plain)
-    _check_tree(doc, nodes)
+    check_tree(doc, nodes)
     for i, node in enumerate(source):
         ext = (
             node.get("extensions", {}).get("EXT_mesh_gpu_instancing")
@@ -49,16 +41,8 @@ def scene_nodes(
         )
         if ext is not None and "mesh" in nodes[i]:
             _expand_instances(doc, accessors, nodes, i, ext)
-    scenes = doc.items("scenes")
-    if scenes:
-        s = doc.index(doc.doc, "scene", "scenes", "", default=0)
-        roots = doc.get(scenes[s], "nodes", list, f"scenes[{s}]", default=[])
-        for r, root in enumerate(roots):
-            if not isinstance(root, int) or not 0 <= root < len(source):
-                raise doc.error(f"scenes[{s}].nodes[{r}]", f"{root!r} is not a node index", "re-export it")
-    elif nodes:
-        children = {c for n in nodes for c in n["children"]}
-        roots = [i for i in range(len(source)) if i not in children]
+    if doc.items("scenes") or nodes:
+        roots = scene_roots(doc, nodes[: len(source)])
     else:  # meshes without nodes: each once, where it was modelled
         roots = []
         for m, prims in enumerate(meshes):
@@ -71,7 +55,35 @@ def scene_nodes(
     return nodes, list(roots)
 
 
-def _numbers(doc: GltfDoc, node: dict, key: str, width: int, path: str) -> list[float]:
+def node_children(doc: GltfDoc, node: dict, count: int, path: str) -> list[int]:
+    """A node's ``children``, each checked to be one of the file's ``count`` node indices."""
+    children = doc.get(node, "children", list, path, default=[])
+    for c, child in enumerate(children):
+        if not isinstance(child, int) or isinstance(child, bool) or not 0 <= child < count:
+            raise doc.error(
+                f"{path}.children[{c}]", f"{child!r} is not a node index (there are {count})", "re-export it"
+            )
+    return list(children)
+
+
+def scene_roots(doc: GltfDoc, nodes: list[dict]) -> list[int]:
+    """The default scene's root nodes, checked; without scenes, every node that is nobody's
+    child. ``nodes``: the file's nodes, each with its checked ``children``."""
+    scenes = doc.items("scenes")
+    if not scenes:
+        children = {c for n in nodes for c in n["children"]}
+        return [i for i in range(len(nodes)) if i not in children]
+    s = doc.index(doc.doc, "scene", "scenes", "", default=0)
+    roots = doc.get(scenes[s], "nodes", list, f"scenes[{s}]", default=[])
+    for r, root in enumerate(roots):
+        if not isinstance(root, int) or isinstance(root, bool) or not 0 <= root < len(nodes):
+            raise doc.error(f"scenes[{s}].nodes[{r}]", f"{root!r} is not a node index", "re-export it")
+    return list(roots)
+
+
+def node_numbers(doc: GltfDoc, node: dict, key: str, width: int, path: str) -> list[float]:
+    """``node[key]`` as ``width`` finite floats (``matrix``, ``translation``, ...), or the error
+    naming ``path``."""
     value = node[key]
     ok = isinstance(value, list) and len(value) == width
     ok = ok and all(isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x) for x in value)
@@ -82,7 +94,9 @@ def _numbers(doc: GltfDoc, node: dict, key: str, width: int, path: str) -> list[
     return [float(x) for x in value]
 
 
-def _check_tree(doc: GltfDoc, nodes: list[dict]) -> None:
+def check_tree(doc: GltfDoc, nodes: list[dict]) -> None:
+    """Refuse a node hierarchy (each node's checked ``children`` list) with a node of two
+    parents, its own child, or a cycle."""
     parent: dict[int, int] = {}
     for i, node in enumerate(nodes):
         for c in node["children"]:

@@ -40,6 +40,9 @@ import torch
 
 from ..core.checks import check_shape
 from ..mesh.glb import MAGIC, split_glb
+from ..mesh.gltf_doc import GltfDoc
+from ..mesh.gltf_nodes import check_tree, node_children, node_numbers, scene_roots
+from ..mesh.triangle_mesh import MeshError
 from .cameras import Cameras
 
 FORMAT = "flashtex-cameras"
@@ -174,7 +177,11 @@ def read_rig(path: str | os.PathLike) -> list[RigCamera]:
     if path.lower().endswith(".json"):
         return _rig_from_json(data, name)
     if path.lower().endswith((".glb", ".gltf")):
-        return _rig_from_gltf(_gltf_json(data, name), name)
+        doc = _gltf_doc(data, name)
+        try:
+            return _rig_from_gltf(doc, name)
+        except MeshError as exc:  # the glTF reader's words: the JSON path and the fix
+            raise RigError(str(exc)) from exc
     raise RigError(f"{name} is not a rig: give cameras.json or a .glb / .gltf with cameras")
 
 
@@ -226,20 +233,21 @@ def _rigid(m: np.ndarray, where: str) -> np.ndarray:
     return out
 
 
-def _gltf_json(data: bytes, name: str) -> dict:
+def _gltf_doc(data: bytes, name: str) -> GltfDoc:
     try:
         text = split_glb(data, name)[0] if data[:4] == MAGIC else data
-        return json.loads(text.decode("utf-8-sig"))
+        return GltfDoc(name, json.loads(text.decode("utf-8-sig")))
     except (UnicodeDecodeError, ValueError) as exc:  # MeshError is a ValueError
         raise RigError(f"{name} is not a glTF file: {exc}") from exc
 
 
-def _node_matrix(node: dict) -> np.ndarray:
+def _node_matrix(doc: GltfDoc, node: dict, path: str) -> np.ndarray:
+    """(4, 4) float64 local transform of a node (its ``matrix``, or T * R * S), checked."""
     if "matrix" in node:
-        return np.asarray(node["matrix"], np.float64).reshape(4, 4).T  # glTF stores column-major
-    t = np.asarray(node.get("translation", [0, 0, 0]), np.float64)
-    x, y, z, w = np.asarray(node.get("rotation", [0, 0, 0, 1]), np.float64)
-    s = np.asarray(node.get("scale", [1, 1, 1]), np.float64)
+        return np.asarray(node_numbers(doc, node, "matrix", 16, path)).reshape(4, 4).T  # column-major
+    t = node_numbers(doc, node, "translation", 3, path) if "translation" in node else [0.0, 0.0, 0.0]
+    x, y, z, w = node_numbers(doc, node, "rotation", 4, path) if "rotation" in node else [0.0, 0.0, 0.0, 1.0]
+    s = node_numbers(doc, node, "scale", 3, path) if "scale" in node else [1.0, 1.0, 1.0]
     r = np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
@@ -248,7 +256,7 @@ def _node_matrix(node: dict) -> np.ndarray:
         ]
     )
     m = np.eye(4)
-    m[:3, :3], m[:3, 3] = r * s[None, :], t
+    m[:3, :3], m[:3, 3] = r * np.asarray(s)[None, :], t
     return m
 
 
@@ -256,31 +264,30 @@ def _natural(name: str) -> list:
     return [int(p) if p.isdigit() else p.lower() for p in re.split(r"(\d+)", name)]
 
 
-def _rig_from_gltf(doc: dict, name: str) -> list[RigCamera]:
-    nodes, cameras = doc.get("nodes") or [], doc.get("cameras") or []
-    scenes = doc.get("scenes") or [{"nodes": list(range(len(nodes)))}]
-    roots = scenes[doc.get("scene", 0) if isinstance(doc.get("scene", 0), int) else 0].get("nodes", [])
+def _rig_from_gltf(doc: GltfDoc, name: str) -> list[RigCamera]:
+    """The perspective cameras of the default scene's node tree, read with the glTF reader's
+    checked lookups (:mod:`flashtex.mesh.gltf_nodes`): a malformed file is refused naming the
+    JSON path."""
+    nodes, cameras = doc.items("nodes"), doc.items("cameras")
+    tree = [{"children": node_children(doc, n, len(nodes), f"nodes[{i}]")} for i, n in enumerate(nodes)]
+    check_tree(doc, tree)
     found: list[RigCamera] = []
-    stack = [(int(i), np.eye(4), 0) for i in roots]
+    stack = [(i, np.eye(4)) for i in scene_roots(doc, tree)]
     while stack:
-        index, parent, depth = stack.pop()
-        if not 0 <= index < len(nodes) or depth > 64:
-            raise RigError(f"{name}: node {index} does not exist or nests too deep")
-        node = nodes[index]
-        world = parent @ _node_matrix(node)
+        index, parent = stack.pop()
+        node, path = nodes[index], f"nodes[{index}]"
+        world = parent @ _node_matrix(doc, node, path)
         if "camera" in node:
             label = str(node.get("name") or f"node {index}")
-            cam = cameras[node["camera"]] if 0 <= node["camera"] < len(cameras) else {}
-            if cam.get("type") != "perspective":
-                raise RigError(
-                    f"{name}: camera {label!r} is {cam.get('type', 'missing')}; a rig takes perspective ones"
-                )
-            p = cam.get("perspective", {})
-            fov = math.degrees(float(p.get("yfov", 0.0)))
-            found.append(
-                _camera(label, world, fov, float(p.get("aspectRatio", 1.0)), 0, 0, f"{name} camera {label!r}")
-            )
-        stack += [(int(c), world, depth + 1) for c in node.get("children", [])]
+            c = doc.index(node, "camera", "cameras", path)
+            kind = doc.get(cameras[c], "type", str, f"cameras[{c}]")
+            if kind != "perspective":
+                raise RigError(f"{name}: camera {label!r} is {kind}; a rig takes perspective ones")
+            p = doc.get(cameras[c], "perspective", dict, f"cameras[{c}]")
+            fov = math.degrees(doc.get(p, "yfov", (int, float), f"cameras[{c}].perspective"))
+            aspect = doc.get(p, "aspectRatio", (int, float), f"cameras[{c}].perspective", default=1.0)
+            found.append(_camera(label, world, fov, float(aspect), 0, 0, f"{name} camera {label!r}"))
+        stack += [(child, world) for child in tree[index]["children"]]
     if not found:
         raise RigError(
             f"{name} has no cameras; export the scene's cameras with it (Blender: Include > Cameras)"

@@ -181,3 +181,42 @@ def test_the_views_command_writes_a_kit_and_refuses_bad_views(tmp_path, capsys):
     assert "wrote 2 views" in capsys.readouterr().out
     assert main(["views", str(source), "-o", str(out), "--views", "0;90"]) == 2
     assert "azimuth,elevation pairs" in capsys.readouterr().err
+
+
+PERSPECTIVE = {"type": "perspective", "perspective": {"yfov": 0.5}}
+
+
+@pytest.mark.parametrize(
+    ("doc", "message"),
+    [
+        ({"nodes": [5], "scenes": [{"nodes": [0]}]}, r"expected an object, found an integer at nodes\[0\]"),
+        ({"nodes": [{"camera": "a"}]}, r"found a string at nodes\[0\]\.camera"),
+        (
+            {"nodes": [{"camera": 0, "matrix": [1, 2]}], "cameras": [PERSPECTIVE]},
+            r"16 finite numbers.*matrix",
+        ),
+        ({"nodes": [{"camera": 0, "rotation": "q"}], "cameras": [PERSPECTIVE]}, r"nodes\[0\]\.rotation"),
+        ({"nodes": [{"children": ["x"]}]}, r"'x' is not a node index .* at nodes\[0\]\.children\[0\]"),
+        ({"nodes": [{"children": [0]}]}, r"node 0 has two parents \(or is its own child\)"),
+        ({"nodes": [{"camera": 0}], "cameras": [5]}, r"found an integer at cameras\[0\]"),
+        ({"nodes": [{"camera": 3}], "cameras": [PERSPECTIVE]}, r"nodes\[0\]\.camera"),
+        ({"nodes": [{"camera": 0}], "cameras": [{"type": "perspective"}]}, r"'perspective' is missing"),
+        ({"nodes": [], "scenes": [{"nodes": [4]}]}, r"4 is not a node index at scenes\[0\]\.nodes\[0\]"),
+    ],
+)
+def test_a_malformed_rig_gltf_is_refused_naming_where(tmp_path, doc, message):
+    path = tmp_path / "rig.gltf"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(RigError, match=message) as caught:
+        read_rig(path)
+    assert str(caught.value).startswith("'rig.gltf' is not a valid glTF 2.0 file: ")
+
+
+def test_without_scenes_a_camera_under_a_parent_is_read_once(tmp_path):
+    path = tmp_path / "rig.gltf"
+    parent = {"name": "rig", "translation": [1, 0, 0], "children": [1]}
+    path.write_text(
+        json.dumps({"nodes": [parent, {"name": "view_0", "camera": 0}], "cameras": [PERSPECTIVE]})
+    )
+    (camera,) = read_rig(path)
+    assert camera.camera_to_world[:3, 3].tolist() == [1.0, 0.0, 0.0]
