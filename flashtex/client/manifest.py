@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..core.paths import write_file_atomic
 from .jobs import BadRow
 
 # A record's status: "running" (its prompt may still be on a server), "retrying", "done",
@@ -94,6 +94,4 @@ class Manifest:
 
     def save(self) -> None:
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(self.data, indent=1, sort_keys=False) + "\n", encoding="utf-8")
-        os.replace(tmp, self.path)
+        write_file_atomic(self.path, (json.dumps(self.data, indent=1, sort_keys=False) + "\n").encode())

@@ -31,6 +31,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from ..core.budget import format_bytes
+from ..core.paths import write_file_atomic
 from .batch import Batch, Task
 from .http import ComfyClient, ComfyError, ServerAccess
 from .jobs import Job
@@ -396,9 +397,7 @@ def _finish(batch: Batch, task: Task, k: int, reply: dict) -> None:
         path = batch.out / name
         if data is not None:
             path.parent.mkdir(parents=True, exist_ok=True)
-            part = path.with_name(path.name + f".part{os.getpid()}")
-            part.write_bytes(data)
-            os.replace(part, path)
+            write_file_atomic(path, data)
         paths.append(path)
     for entry in reply.get("server_files", []):
         batch.left_on(f"ray worker {worker['index']}")(entry)

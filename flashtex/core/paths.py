@@ -50,6 +50,20 @@ def list_files(root: str | os.PathLike, extensions: tuple[str, ...]) -> list[str
     return sorted(found)
 
 
+def write_file_atomic(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file beside it, renamed into place: a
+    reader never sees half a file, and a failed write leaves the old one (and no part file)."""
+    path = os.fspath(path)
+    part = f"{path}.part{os.getpid()}"
+    try:
+        with open(part, "wb") as f:
+            f.write(data)
+        os.replace(part, path)
+    finally:
+        if os.path.exists(part):
+            os.remove(part)
+
+
 FULL_DIGEST_BYTES = 64 << 20
 
 

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import torch
 
+from ..core.paths import write_file_atomic
 from ..mesh.triangle_mesh import Mesh
 from ..texture.bake import maps_from_mesh
 from ..texture.gltf import glb_bytes, plain_glb_bytes
@@ -102,8 +103,8 @@ def write_view_kit(
     os.makedirs(folder, exist_ok=True)
     rig = rig_from_cameras(cameras, mesh.to_world, resolution)
     rig_path, cameras_path = os.path.join(folder, "rig.glb"), os.path.join(folder, "cameras.json")
-    _replace(rig_path, rig_glb_bytes(mesh, rig))
-    _replace(cameras_path, cameras_json(rig).encode())
+    write_file_atomic(rig_path, rig_glb_bytes(mesh, rig))
+    write_file_atomic(cameras_path, cameras_json(rig).encode())
     rm = RenderMesh.from_mesh(mesh, device)
     cams = cameras.to(rm.device)
     rows = sheet_rows(len(cameras))
@@ -120,7 +121,7 @@ def write_view_kit(
     template = torch.cat([mask.expand(-1, -1, -1, 3) * TEMPLATE_GREY, mask], -1)
     sheets["template"] = os.path.join(folder, "template_sheet.png")
     _png(sheets["template"], combine_grid(template, rows, cols)[0])
-    _replace(os.path.join(folder, "README.txt"), _readme(mesh, rig, rows, cols, resolution).encode())
+    write_file_atomic(os.path.join(folder, "README.txt"), _readme(mesh, rig, rows, cols, resolution).encode())
     return ViewKit(folder, rig_path, cameras_path, sheets)
 
 
@@ -136,13 +137,6 @@ def cameras_json(rig: list) -> str:
         re.sub(r"\[\s+([-0-9.e+, \n]+?)\s+\]", lambda m: "[" + " ".join(m.group(1).split()) + "]", text)
         + "\n"
     )
-
-
-def _replace(path: str, data: bytes) -> None:
-    tmp = path + ".part"
-    with open(tmp, "wb") as f:
-        f.write(data)
-    os.replace(tmp, path)
 
 
 def _readme(mesh: Mesh, rig: list, rows: int, cols: int, resolution: int) -> str:

@@ -21,6 +21,7 @@ import os
 import numpy as np
 
 from ..core.color import linear_to_srgb
+from ..core.paths import write_file_atomic
 from ..mesh.glb import GlbBuilder
 from ..mesh.normals import mesh_normals
 from ..mesh.tangents import vertex_tangents
@@ -222,13 +223,5 @@ def plain_glb_bytes(mesh: Mesh, name: str | None = None, cameras: list[dict] | N
 def write_glb(baked: BakedMesh, path: str | os.PathLike, **kwargs) -> str:
     """Write :func:`glb_bytes` to ``path`` (atomically: a partial file never replaces a good one)."""
     path = os.fspath(path)
-    data = glb_bytes(baked, **kwargs)  # before touching the disk: a failure leaves no file
-    tmp = path + ".part"
-    try:
-        with open(tmp, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    write_file_atomic(path, glb_bytes(baked, **kwargs))  # made before touching the disk
     return path

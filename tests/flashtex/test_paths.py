@@ -118,3 +118,19 @@ def test_file_digest_reads_in_chunks(tmp_path):
 def test_file_digest_of_a_missing_file_raises(tmp_path):
     with pytest.raises(FileNotFoundError):
         file_digest(tmp_path / "nope.bin")
+
+
+def test_an_atomic_write_that_fails_keeps_the_old_file_and_leaves_no_part(tmp_path, monkeypatch):
+    from flashtex.core import paths
+
+    target = tmp_path / "result.glb"
+    paths.write_file_atomic(target, b"first")
+    assert target.read_bytes() == b"first"
+
+    def broken_replace(src, dst):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(paths.os, "replace", broken_replace)
+    with pytest.raises(OSError, match="disk full"):
+        paths.write_file_atomic(target, b"second")
+    assert target.read_bytes() == b"first" and sorted(p.name for p in tmp_path.iterdir()) == ["result.glb"]
