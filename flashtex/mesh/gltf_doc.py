@@ -5,7 +5,24 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from .triangle_mesh import MeshError
+
+
+def is_int(x: Any) -> bool:
+    """A JSON integer (``true`` is not one)."""
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def is_number(x: Any) -> bool:
+    """A finite JSON number."""
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and bool(np.isfinite(x))
+
+
+def is_numbers(x: Any, n: int) -> bool:
+    """A JSON array of ``n`` finite numbers."""
+    return isinstance(x, list) and len(x) == n and all(is_number(v) for v in x)
 
 
 class GltfDoc:

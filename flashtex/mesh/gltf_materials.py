@@ -6,11 +6,9 @@ from __future__ import annotations
 import os
 from typing import Any
 
-import numpy as np
-
 from .glb import GlbBuilder
 from .gltf_buffers import Views, data_uri, inside
-from .gltf_doc import GltfDoc
+from .gltf_doc import GltfDoc, is_int, is_number, is_numbers
 from .gltf_uv import material_source, slot_fits
 
 
@@ -38,18 +36,18 @@ def carry_materials(doc: GltfDoc, gltf: dict, images: list[int | None]) -> None:
     read, is dropped rather than refusing the mesh.
     """
     samplers = [
-        {k: v for k, v in sampler.items() if k in ("magFilter", "minFilter", "wrapS", "wrapT") and _is_int(v)}
+        {k: v for k, v in sampler.items() if k in ("magFilter", "minFilter", "wrapS", "wrapT") and is_int(v)}
         for sampler in doc.items("samplers")
     ]
     new_image = {i: k for k, i in enumerate(i for i, v in enumerate(images) if v is not None)}
     remap, kept = {}, []
     for t, texture in enumerate(doc.items("textures")):
         source = texture.get("source")
-        if not (_is_int(source) and source in new_image):
+        if not (is_int(source) and source in new_image):
             continue
         remap[t] = len(kept)
         entry = {"source": new_image[source]}
-        if _is_int(texture.get("sampler")) and 0 <= texture["sampler"] < len(samplers):
+        if is_int(texture.get("sampler")) and 0 <= texture["sampler"] < len(samplers):
             entry["sampler"] = texture["sampler"]
         kept.append(entry)
     gltf["materials"] = [_material(m, remap) for m in doc.items("materials")]
@@ -64,18 +62,6 @@ def carry_materials(doc: GltfDoc, gltf: dict, images: list[int | None]) -> None:
             del gltf[key]
 
 
-def _is_int(x: Any) -> bool:
-    return isinstance(x, int) and not isinstance(x, bool)
-
-
-def _is_numbers(x: Any, n: int) -> bool:
-    return isinstance(x, list) and len(x) == n and all(_is_number(v) for v in x)
-
-
-def _is_number(x: Any) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and bool(np.isfinite(x))
-
-
 def _material(material: dict, textures: dict[int, int]) -> dict:
     """A material's core fields that have the right types; texture slots re-indexed.
 
@@ -85,11 +71,11 @@ def _material(material: dict, textures: dict[int, int]) -> dict:
     source = material_source(material)
 
     def slot(info: Any, extra: tuple[str, ...] = ()) -> dict | None:
-        if not isinstance(info, dict) or not _is_int(info.get("index")) or info["index"] not in textures:
+        if not isinstance(info, dict) or not is_int(info.get("index")) or info["index"] not in textures:
             return None
         if not slot_fits(info, source):
             return None
-        return {"index": textures[info["index"]], **{k: info[k] for k in extra if _is_number(info.get(k))}}
+        return {"index": textures[info["index"]], **{k: info[k] for k in extra if is_number(info.get(k))}}
 
     out: dict[str, Any] = {}
     if isinstance(material.get("name"), str):
@@ -97,10 +83,10 @@ def _material(material: dict, textures: dict[int, int]) -> dict:
     pbr = material.get("pbrMetallicRoughness")
     if isinstance(pbr, dict):
         plain: dict[str, Any] = {}
-        if _is_numbers(pbr.get("baseColorFactor"), 4):
+        if is_numbers(pbr.get("baseColorFactor"), 4):
             plain["baseColorFactor"] = pbr["baseColorFactor"]
         for key in ("metallicFactor", "roughnessFactor"):
-            if _is_number(pbr.get(key)):
+            if is_number(pbr.get(key)):
                 plain[key] = pbr[key]
         for key in ("baseColorTexture", "metallicRoughnessTexture"):
             if (info := slot(pbr.get(key))) is not None:
@@ -113,11 +99,11 @@ def _material(material: dict, textures: dict[int, int]) -> dict:
     ):
         if (info := slot(material.get(key), extra)) is not None:
             out[key] = info
-    if _is_numbers(material.get("emissiveFactor"), 3):
+    if is_numbers(material.get("emissiveFactor"), 3):
         out["emissiveFactor"] = material["emissiveFactor"]
     if material.get("alphaMode") in ("OPAQUE", "MASK", "BLEND"):
         out["alphaMode"] = material["alphaMode"]
-    if _is_number(material.get("alphaCutoff")):
+    if is_number(material.get("alphaCutoff")):
         out["alphaCutoff"] = material["alphaCutoff"]
     if isinstance(material.get("doubleSided"), bool):
         out["doubleSided"] = material["doubleSided"]

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from .gltf_buffers import Accessors
-from .gltf_doc import GltfDoc, json_type
+from .gltf_doc import GltfDoc, is_numbers, json_type
 
 
 def scene_nodes(
@@ -85,9 +85,7 @@ def node_numbers(doc: GltfDoc, node: dict, key: str, width: int, path: str) -> l
     """``node[key]`` as ``width`` finite floats (``matrix``, ``translation``, ...), or the error
     naming ``path``."""
     value = node[key]
-    ok = isinstance(value, list) and len(value) == width
-    ok = ok and all(isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x) for x in value)
-    if not ok:
+    if not is_numbers(value, width):
         raise doc.error(
             f"{path}.{key}", f"expected {width} finite numbers, found {json_type(value)}", "re-export it"
         )

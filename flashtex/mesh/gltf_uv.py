@@ -22,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+from .gltf_doc import is_int, is_number
+
 TRANSFORM = "KHR_texture_transform"
 # The material's slots, in the order that picks the one whose UVs the primitive keeps.
 SLOTS = (
@@ -52,12 +54,11 @@ class UvSource:
 
 
 def _index(x: Any) -> bool:
-    return isinstance(x, int) and not isinstance(x, bool) and x >= 0
+    return is_int(x) and x >= 0
 
 
 def _number(x: Any, default: float) -> float:
-    ok = isinstance(x, (int, float)) and not isinstance(x, bool) and bool(np.isfinite(x))
-    return float(x) if ok else default
+    return float(x) if is_number(x) else default
 
 
 def _pair(x: Any, default: tuple[float, float]) -> tuple[float, float]:
