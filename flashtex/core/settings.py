@@ -30,7 +30,7 @@ class Spec:
         tooltip: what the field does, for the nodes and the docs.
         paper: the paper's (or the official code's) value, None where the pack adds the setting.
         term: which part of the run owns it (``"loop"``, ``"recon"``, ``"reg"``, ``"priors"``,
-            ``"fill"``, ``"sds"``).
+            ``"parts"``, ``"fill"``, ``"sds"``).
         widget: a node widget's own ``min`` / ``max`` / ``step`` where it differs from the range
             (a UI step of 64 pixels, say); it must lie inside the range.
         ui_choices: a node combo's options and the values they stand for, for a field a node

@@ -1,4 +1,4 @@
-"""Triangle meshes: the type, reading files, normals, welding, UV unwrapping, surface samples.
+"""Triangle meshes: the type, reading files, normals, welding, parts, UV unwrapping, surface samples.
 
 * :mod:`~flashtex.mesh.triangle_mesh`: :class:`~flashtex.mesh.triangle_mesh.Mesh` and ``MeshError``.
 * :mod:`~flashtex.mesh.header`: face counts read from file headers, before loading.
@@ -16,6 +16,7 @@
 * :mod:`~flashtex.mesh.normalize`, :mod:`~flashtex.mesh.normals`, :mod:`~flashtex.mesh.weld`,
   :mod:`~flashtex.mesh.tangents`: what a loaded mesh is made of.
 * :mod:`~flashtex.mesh.unwrap`: xatlas in a child process.
+* :mod:`~flashtex.mesh.parts`: the pieces of a mesh that share no surface.
 * :mod:`~flashtex.mesh.surface_points`: uniform random points on the surface.
 * :mod:`~flashtex.mesh.vase`: the bundled sample mesh, built by code.
 

@@ -8,6 +8,8 @@
   :mod:`~flashtex.stage2.priors`, :mod:`~flashtex.stage2.fill`, :mod:`~flashtex.stage2.noise_level`,
   :mod:`~flashtex.stage2.sds`.
 * :mod:`~flashtex.stage2.init_from_colors`: start a field from a file's own colours.
+* :mod:`~flashtex.stage2.part_materials`: one material a part, the start of a reconstruction and
+  the term that holds it (:class:`~flashtex.stage2.part_materials.PartAnchorTerm`).
 
 Imports every layer below it; :mod:`flashtex.client` and the nodes sit above.
 """

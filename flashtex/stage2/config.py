@@ -76,6 +76,17 @@ class OptimizeConfig:
         10.0, low=0.0, high=1e4, term="priors",
         tooltip="Keeps the normal map flat where the references ask for no relief.",
     )  # fmt: skip
+    # One material a part (flashtex.stage2.part_materials): the field starts at each part's best
+    # constant material and its metallic and roughness are held near it, which is what lets a
+    # reconstruction tell a metal from a coloured dielectric (docs/benchmarks.md, "Metals"). Off
+    # by default (a text prompt may paint one piece in several materials); the reference-images
+    # workflow turns it on.
+    lambda_parts: float = setting(
+        0.0, low=0.0, high=1e4, term="parts",
+        tooltip="Holds each separate piece of the mesh near one metallic and roughness, fitted to the "
+        "reference views first: what tells copper from orange paint. 0: off (a piece may mix materials, "
+        "as a one-piece mesh of several materials does).",
+    )  # fmt: skip
     # Fill of the surface no reference view sees, from the nearest seen surface
     # (flashtex.stage2.fill): without it, a reference-only run leaves those parts as its hash grid has
     # them. With SDS it runs in the warm-up only: then SDS paints them.

@@ -3,7 +3,8 @@
 :func:`train_texture` is what the SDSOptimize node and ``python -m flashtex demo`` run. It puts
 the mesh, the references, the cameras and the light on ``device``, builds the loss terms (the
 reconstruction against the references, the albedo regulariser, the material priors, the fill of
-what no reference sees and, with a guidance, score distillation), runs
+what no reference sees, with ``lambda_parts`` one material a part (:mod:`.part_materials`: the
+field starts at it) and, with a guidance, score distillation), runs
 :func:`flashtex.stage2.loop.optimize_field` under a :class:`Schedule` (warm-up, then SDS and
 reconstruction alternate) and reports progress with a preview image.
 
@@ -13,6 +14,7 @@ in [0, 1], one per camera of ``cameras``; previews (H, W, 3) float32 display sRG
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 from dataclasses import asdict
 
@@ -20,12 +22,16 @@ import torch
 
 from ..light.builtin import default_light
 from ..light.prefiltered import EnvironmentLight
+from ..mesh.parts import face_parts
 from ..mesh.triangle_mesh import Mesh
 from ..render.cameras import Cameras, canonical_cameras
 from ..render.gbuffer import RenderMesh
+from ..texture.ranges import ranges_of
 from .config import OptimizeConfig, compose_recipe
+from .context import StepContext
 from .fill import UnseenFillTerm
 from .loop import OptimizeResult, optimize_field
+from .part_materials import PartAnchorTerm, fit_part_materials, start_field
 from .priors import prior_terms
 from .reconstruction import ReconstructionTerm, view_masks
 from .regularisers import AlbedoSmoothnessTerm
@@ -101,6 +107,8 @@ def train_texture(
         rm, config.lambda_metallic_binary, config.lambda_roughness_smooth, config.lambda_bump
     )
     terms.append(UnseenFillTerm(cameras, config.lambda_fill, masks=masks))
+    if config.lambda_parts > 0:
+        field = _part_start(field, rm, terms[0], config, terms)
     if guidance is not None:
         terms.append(SDSTerm(guidance, light, sds or SDSConfig(), canonical=cameras))
     schedule = Schedule(warmup=config.warmup, alternate=guidance is not None)
@@ -114,6 +122,20 @@ def train_texture(
             on_step(step, total, preview)
 
     return optimize_field(field, rm, terms, config, schedule, on_step=report)
+
+
+def _part_start(field: torch.nn.Module, rm: RenderMesh, recon: ReconstructionTerm, config: OptimizeConfig,
+                terms: list) -> torch.nn.Module:  # fmt: skip
+    """A copy of ``field`` started at one material a part of ``rm``, and the term that holds its
+    metallic and roughness there appended to ``terms`` (:mod:`flashtex.stage2.part_materials`)."""
+    face_part = torch.from_numpy(face_parts(rm.v_pos, rm.t_pos_idx)).to(rm.device)
+    generator = torch.Generator().manual_seed(config.seed + 1)
+    ctx = StepContext(0, field, rm, config, generator)
+    table, seen = fit_part_materials(recon, ctx, face_part, ranges_of(field))
+    started = copy.deepcopy(field).to(rm.device)
+    start_field(started, rm, face_part, table, generator)
+    terms.append(PartAnchorTerm(rm, face_part, table, seen, config.lambda_parts))
+    return started
 
 
 def _preview(terms: list, ran: dict) -> torch.Tensor | None:

@@ -1,0 +1,194 @@
+"""One material a part, fitted to the reference views: the start and the anchor of a reconstruction.
+
+Why (docs/benchmarks.md, "Metals"): no forward model here renders a metal exactly as a path
+tracer does (the light other parts send back is missing), and a field free to vary its material
+anywhere explains that error away with a partly diffuse, painted material. On the Blender
+benchmark's metal asset the fit's loss ends 4x below the loss of the true material, with copper,
+gold and aluminium at metallic 0.2-0.8. Held to one material a part, the same loss picks metal
+(metallic error 0.16 on metal, 0.02 on dielectrics): a part's pixels together show whether its
+colour is in its reflections or in its diffuse light, which one pixel cannot.
+
+So when ``OptimizeConfig.lambda_parts`` is above 0, a reconstruction first fits one constant
+material to each part of the mesh (:func:`~flashtex.mesh.parts.face_parts`, the pieces that share
+no surface) at the reference views (:func:`fit_part_materials`), starts the field there
+(:func:`start_field`), and then holds each point's metallic and roughness near its part's
+(:class:`PartAnchorTerm`) while the albedo takes the detail.
+
+Materials follow :mod:`flashtex.texture.field`; a table is (K, 5) float32: linear albedo (3),
+roughness, metallic, one row a part, each within the field's ranges
+(:func:`flashtex.texture.ranges.ranges_of`).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import torch
+
+from ..core.color import linear_to_display
+from ..mesh.surface_points import SurfaceSampler
+from ..render.gbuffer import RenderMesh, surface
+from ..render.shading import shade
+from ..texture.ranges import FieldRanges
+from .context import StepContext
+
+_log = logging.getLogger("flashtex")
+
+PART_STEPS = 400  # Adam steps of the part fit (lr PART_LR)
+PART_LR = 0.05
+PART_PIXELS = 65536  # reference pixels the part fit shades, a fixed random subset
+START_STEPS = 200  # Adam steps that start the field at the part materials
+# Where the views cannot tell paint from a rough metal, a part starts nearer paint: the metallic
+# starts at a quarter of its range, and only a part whose views need metal goes there.
+START_METAL_LOGIT = -1.0986  # sigmoid: 0.25
+MIN_PART_PIXELS = 64  # a part seen by fewer reference pixels keeps no material of its own
+
+
+def table_materials(logits: torch.Tensor, ranges: FieldRanges) -> torch.Tensor:
+    """(K, 5) materials (albedo 3, roughness, metallic) of (K, 5) logits, each squeezed into
+    ``ranges`` by a sigmoid."""
+    s = torch.sigmoid(logits)
+    (a0, a1), (r0, r1), (m0, m1) = ranges.albedo, ranges.roughness, ranges.metallic
+    return torch.cat([a0 + (a1 - a0) * s[:, :3], r0 + (r1 - r0) * s[:, 3:4], m0 + (m1 - m0) * s[:, 4:5]], 1)
+
+
+def fit_part_materials(
+    recon, ctx: StepContext, face_part: torch.Tensor, ranges: FieldRanges
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """One constant material a part that best renders the reference views.
+
+    Args:
+        recon: the run's :class:`~flashtex.stage2.reconstruction.ReconstructionTerm` (its
+            references, cameras, light, masks and shadows, which it keeps for the run).
+        ctx: a step context of the run (its mesh, config and generator).
+        face_part: (F,) int64 the part of each face of ``ctx.mesh``, in [0, K).
+        ranges: the field's ranges.
+
+    Returns:
+        ``(table, seen)``: (K, 5) float32 materials, and (K,) bool, the parts the views show
+        enough of (:data:`MIN_PART_PIXELS`); an unseen part's row is the ranges' middle.
+    """
+    t0 = time.perf_counter()
+    mesh, cfg = ctx.mesh, ctx.config
+    res = cfg.resolution
+    k = int(face_part.max()) + 1 if face_part.numel() else 1
+    face_part = face_part.to(mesh.device)
+    with torch.no_grad():
+        surf = surface(mesh, recon.cameras.to(mesh.device), res, res, cfg.backend)
+        label = torch.where(surf.mask, face_part[surf.vis.face.clamp(min=0)], -1)
+        chosen = inner_pixels(label)
+        counted = recon.counted(res, mesh.device)
+        if counted is not None:
+            chosen &= counted
+        flat = chosen.reshape(-1).nonzero().squeeze(1)
+        if flat.numel() > PART_PIXELS:
+            keep = flat[torch.randperm(flat.numel(), generator=ctx.generator)[:PART_PIXELS].to(flat.device)]
+            chosen = torch.zeros_like(chosen).reshape(-1).index_fill_(0, keep, True).reshape(chosen.shape)
+        light = recon.light
+        if recon.use_occlusion:
+            light = recon.occlusion(ctx).light_for(surf.points, chosen)
+        part = label[chosen]
+        normal, view = surf.normals[chosen], surf.view_dirs[chosen]
+        target = recon.target(res, mesh.device)[chosen]
+        seen = torch.bincount(part, minlength=k) >= MIN_PART_PIXELS
+        area = torch.bincount(face_part, weights=face_areas(mesh), minlength=k)
+        area = area / area.sum().clamp(min=1e-12)
+    # The run's own weights: the metallic prior's pull relative to the views' (both per point).
+    binary = cfg.lambda_metallic_binary / max(cfg.lambda_recon, 1e-12)
+    m0, m1 = ranges.metallic
+    logits = torch.zeros(k, 5, device=mesh.device)
+    logits[:, 4] = START_METAL_LOGIT
+    logits.requires_grad_(True)
+    opt = torch.optim.Adam([logits], lr=PART_LR)
+    for _ in range(PART_STEPS):
+        table = table_materials(logits, ranges)
+        m = table[part]
+        rgb = shade(normal, view, m[:, :3], m[:, 4:5], m[:, 3:4], light)
+        u = (table[:, 4] - m0) / (m1 - m0)
+        loss = ((linear_to_display(rgb) - target) ** 2).mean() + binary * (area * u * (1 - u)).sum()
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+    with torch.no_grad():
+        table = table_materials(logits, ranges)
+        table[~seen] = table_materials(torch.zeros(1, 5, device=mesh.device), ranges)
+    _log.info("parts: %d, %d seen by the views; one material each fitted in %.1f s", k, int(seen.sum()),
+              time.perf_counter() - t0)  # fmt: skip
+    return table, seen
+
+
+def inner_pixels(label: torch.Tensor) -> torch.Tensor:
+    """(N, H, W) bool: the pixels of a part whose 4 neighbours show the same part.
+
+    ``label`` (N, H, W) int64, each pixel's part, -1 for the background. A pixel on a silhouette
+    or a part's border mixes two surfaces in a path tracer's or a camera's image (anti-aliasing),
+    so the part fit leaves it out.
+    """
+    same = label >= 0
+    padded = torch.nn.functional.pad(label[:, None].float(), (1, 1, 1, 1), value=-1.0)[:, 0].long()
+    h, w = label.shape[1:]
+    for dy, dx in ((0, 1), (2, 1), (1, 0), (1, 2)):
+        same &= padded[:, dy : dy + h, dx : dx + w] == label
+    return same
+
+
+def face_areas(mesh: RenderMesh) -> torch.Tensor:
+    """(F,) float64 the area of each face of ``mesh``."""
+    tri = mesh.v_pos[mesh.t_pos_idx].double()
+    return 0.5 * torch.linalg.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]).norm(dim=-1)
+
+
+def start_field(field: torch.nn.Module, mesh: RenderMesh, face_part: torch.Tensor, table: torch.Tensor,
+                generator: torch.Generator, steps: int = START_STEPS) -> None:  # fmt: skip
+    """Train ``field`` in place (Adam, lr 0.01) to output its part's material of ``table``
+    (K, 5) at random surface points of ``mesh``: the start of the reconstruction."""
+    sampler = SurfaceSampler(mesh.v_pos, mesh.t_pos_idx)
+    face_part = face_part.to(mesh.device)
+    opt = torch.optim.Adam(field.parameters(), lr=0.01)
+    for _ in range(steps):
+        face, bary = sampler.sample(8192, generator)
+        want = table[face_part[face]]
+        got = field(sampler.points(face, bary))
+        loss = ((got["albedo"] - want[:, :3]) ** 2).mean() + ((got["roughness"] - want[:, 3:4]) ** 2).mean()
+        loss = loss + ((got["metallic"] - want[:, 4:5]) ** 2).mean()
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+
+
+class PartAnchorTerm:
+    """``weight * mean((m - m_k)^2 + (r - r_k)^2)``: each point's metallic ``m`` and roughness
+    ``r`` held near its part's ``(m_k, r_k)`` of the table, at random surface points (kind
+    ``"reg"``; parts the views do not show are free).
+
+    Args:
+        mesh: the run's mesh; face_part: (F,) int64 its faces' parts.
+        table: (K, 5) materials; seen: (K,) bool, the parts to hold.
+        weight: the term's weight (``OptimizeConfig.lambda_parts``).
+        points: random surface points a step.
+    """
+
+    name = "parts"
+    kind = "reg"
+
+    def __init__(self, mesh: RenderMesh, face_part: torch.Tensor, table: torch.Tensor, seen: torch.Tensor,
+                 weight: float, points: int = 8192) -> None:  # fmt: skip
+        self.sampler = SurfaceSampler(mesh.v_pos, mesh.t_pos_idx)
+        self.face_part, self.table, self.seen = face_part.to(mesh.device), table.detach(), seen
+        self.weight, self.points = float(weight), int(points)
+
+    def request(self, ctx: StepContext) -> torch.Tensor:
+        """This step's points, evaluated in the step's shared field call."""
+        face, bary = self.sampler.sample(self.points, ctx.generator)
+        self._part = self.face_part[face]
+        return self.sampler.points(face, bary)
+
+    def __call__(self, ctx: StepContext) -> torch.Tensor | None:
+        from .context import requested
+
+        out, part = requested(ctx, self.name), self._part
+        want = self.table[part]
+        held = self.seen[part][:, None].to(want.dtype)
+        err = (out["metallic"] - want[:, 4:5]) ** 2 + (out["roughness"] - want[:, 3:4]) ** 2
+        return self.weight * (err * held).mean()
