@@ -104,8 +104,14 @@ def main() -> None:
     ap.add_argument(
         "--ranges",
         choices=tuple(RANGE_PRESETS),
-        default="paper",
-        help="--blender: the field's output ranges (the reference-images workflow: paper)",
+        default="gltf",
+        help="--blender: the field's output ranges (the reference-images workflow: gltf)",
+    )
+    ap.add_argument(
+        "--parts",
+        type=float,
+        default=100.0,
+        help="--blender: weight of one material a part, lambda_parts (the reference-images workflow: 100)",
     )
     args = ap.parse_args()
     if args.blender:
@@ -130,6 +136,7 @@ def main() -> None:
             compose_recipe("cpu", resolution=args.resolution, pixel_fraction=args.pixel_fraction).fraction,
             args.specular,
             args.ranges,
+            args.parts,
         )
         blender_fidelity.print_table(blender_fidelity.run(settings), settings)
         return

@@ -77,7 +77,8 @@ class Settings:
     fill: float = 10.0  # OptimizeConfig.lambda_fill
     pixel_fraction: float = 0.25  # OptimizeConfig.pixel_fraction: what the workflow uses on the CPU
     specular: str = "split_sum"  # OptimizeConfig.specular (the reference-images workflow's)
-    ranges: str = "paper"  # HashGridConfig.ranges (the reference-images workflow's)
+    ranges: str = "gltf"  # HashGridConfig.ranges (the reference-images workflow's)
+    parts: float = 100.0  # OptimizeConfig.lambda_parts (the reference-images workflow's)
 
 
 def write_exr(path: Path, image: np.ndarray) -> None:
@@ -231,6 +232,7 @@ def run(settings: Settings) -> list[dict]:
                 lambda_fill=settings.fill,
                 pixel_fraction=settings.pixel_fraction,
                 specular=settings.specular,
+                lambda_parts=settings.parts,
             ),
             warmup=settings.iterations,
         )
@@ -278,7 +280,7 @@ def print_table(rows: list[dict], settings: Settings) -> None:
         f"occlusion {'on' if settings.occlusion else 'off'}; jitter {settings.jitter_deg:g} deg, "
         f"{settings.pixel_jitter:g} px; fill {settings.fill:g}; seed {settings.seed}; "
         f"{settings.pixel_fraction:g} of the pixels a step; specular {settings.specular}; "
-        f"ranges {settings.ranges}"
+        f"ranges {settings.ranges}; parts {settings.parts:g}"
     )
     print("masked PSNR (dB, display sRGB) against Cycles' render of the ground-truth GLB")
     print(
