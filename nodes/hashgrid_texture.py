@@ -75,10 +75,11 @@ class HashGridTexture(io.ComfyNode):
                     options=list(RANGE_PRESETS),
                     default=D.ranges,
                     optional=True,  # graphs saved before it was added still validate
-                    tooltip="Output ranges. paper: albedo 0.03-0.8, metallic 0-0.9 (FlashTex; every shipped "
-                    "workflow). gltf: albedo and metallic 0-1, what real metals need (copper, gold, "
-                    "aluminium lie above 0.8); it fits metals better but lets dielectrics drift metallic "
-                    "(docs/benchmarks.md, Metals).",
+                    tooltip="Output ranges. paper: albedo 0.03-0.8, metallic 0-0.9 (FlashTex; the text "
+                    "workflows). gltf: albedo and metallic 0-1, what real metals need (copper, gold, "
+                    "aluminium lie above 0.8); the reference-images workflow uses it with Stage2Settings' "
+                    "lambda_parts, which keeps the dielectrics from drifting metallic (docs/benchmarks.md, "
+                    "Metals).",
                 ),
                 MESH.Input(
                     "init_mesh",

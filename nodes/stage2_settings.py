@@ -1,6 +1,7 @@
 """FlashTex Stage2Settings: the rarely changed settings of SDSOptimize (learning rate, loss weights,
-jitters, fill, priors, occlusion, pixels a step, specular, warm-up) as one socket; SDSOptimize
-without it uses these defaults. The inputs are the library's declarations (OptimizeConfig)."""
+jitters, fill, priors, occlusion, pixels a step, specular, warm-up, one material a part) as one
+socket; SDSOptimize without it uses these defaults. The inputs are the library's declarations
+(OptimizeConfig)."""
 
 from __future__ import annotations
 
@@ -17,8 +18,10 @@ NAME = "FlashTex Stage2Settings"
 SETTINGS = (
     "lr", "lambda_recon", "lambda_reg", "lambda_metallic_binary", "lambda_roughness_smooth", "lambda_bump",
     "lambda_fill", "occlusion", "jitter_deg", "pixel_jitter", "pixel_fraction", "specular", "warmup",
+    "lambda_parts",
 )  # fmt: skip
-ADDED_LATER = ("pixel_fraction", "specular")  # optional: graphs saved before them still validate
+# Optional: graphs saved before them still validate.
+ADDED_LATER = ("pixel_fraction", "specular", "lambda_parts")
 
 
 class Stage2SettingsNode(io.ComfyNode):
@@ -29,8 +32,8 @@ class Stage2SettingsNode(io.ComfyNode):
             display_name=NAME,
             category=CATEGORY,
             description="Settings of SDSOptimize beyond iterations, resolution and seed. The defaults are "
-            "the paper's and this pack's measured ones; the reference-images workflow turns occlusion on "
-            "and orbit jitter off.",
+            "the paper's and this pack's measured ones; the reference-images workflow turns occlusion on, "
+            "orbit jitter off and one material a part (lambda_parts) on.",
             inputs=setting_inputs(OptimizeConfig, SETTINGS, optional=ADDED_LATER),
             outputs=[STAGE2_SETTINGS.Output("settings", display_name="settings")],
         )

@@ -273,6 +273,8 @@ Stage2Settings turns `occlusion` on here: the mesh's own shadows (contact shadow
 
 `jitter_deg` is 0 here (the views are taken to be exact: renders or photos at these cameras) and `pixel_jitter` 1 fits each whole pixel. For views that do not line up exactly with the mesh (generated, painted over), set `jitter_deg` to 1.
 
+Metal or paint: `lambda_parts` is 100 here and HashGridTexture's `ranges` is `gltf` (base colour and metallic up to 1, as copper, gold and aluminium need). Each separate piece of the mesh first gets the one material that best renders its views, the texture starts there, and each piece's metallic and roughness stay near it while the albedo takes the detail: a piece's pixels together tell whether its colour is in its reflections (metal) or its diffuse light (paint), which one pixel cannot. A single piece painted in several materials (a one-piece mesh with a metal trim) is held to one metallic: set `lambda_parts` to 0 for it.
+
 Four views leave parts of most meshes unseen (the underside, the insides of rings): `lambda_fill` paints them like the nearest surface a view sees clearly. Set it to 0 to leave them as the texture starts.
 """
 
@@ -583,10 +585,10 @@ WORKFLOWS = {
                 {"mesh": ["1", 0], "sample_views": ["5", 0], "views": ["3", 0]},
                 "Your reference views",
             ),
-            "8": ("FlashTexHashGridTexture", {}, None),
+            "8": ("FlashTexHashGridTexture", {"ranges": "gltf"}, None),
             "9": (
                 "FlashTexStage2Settings",
-                {"occlusion": True, "jitter_deg": 0.0},
+                {"occlusion": True, "jitter_deg": 0.0, "lambda_parts": 100.0},
                 None,
             ),
             "10": (

@@ -5,8 +5,9 @@ channel. FlashTex keeps albedo in [0.03, 0.8] and metallic in [0, 0.9]: a text p
 never needs pure black, pure white or a perfect conductor, and the margins keep the sigmoid off
 its flat ends. A real metal does need them: glTF allows base colour up to 1 and metallic 1, and
 copper (0.955, 0.638, 0.538) or aluminium (0.913, 0.922, 0.924) lie above 0.8. glTF's ranges
-are a preset; no shipped workflow uses them yet: on the Blender benchmark's metal asset they fit
-the metals better and let the dielectrics drift metallic (docs/benchmarks.md, "Metals").
+are a preset, the reference-images workflow's: alone they fit the Blender benchmark's metals
+better and let its dielectrics drift metallic; with one material a part
+(``OptimizeConfig.lambda_parts``) both are recovered (docs/benchmarks.md, "Metals").
 
 Roughness keeps its lower end at 0.08 in both presets: the shading clamps there
 (:data:`flashtex.light.prefiltered.MIN_ROUGHNESS`), so a lower value would only lose the gradient.
@@ -58,7 +59,8 @@ PAPER_RANGES = FieldRanges(albedo=(0.03, 0.8), metallic=(0.0, 0.9), roughness=(0
 """FlashTex's ranges (the official code's): what the text workflows use."""
 
 GLTF_RANGES = FieldRanges(albedo=(0.0, 1.0), metallic=(0.0, 1.0), roughness=(0.08, 1.0))
-"""glTF's full ranges (roughness from the shading's 0.08): what a real metal needs (opt-in)."""
+"""glTF's full ranges (roughness from the shading's 0.08): what a real metal needs (the
+reference-images workflow's)."""
 
 RANGE_PRESETS = {"paper": PAPER_RANGES, "gltf": GLTF_RANGES}
 
