@@ -3,7 +3,7 @@
 Why (docs/benchmarks.md, "Metals"): no forward model here renders a metal exactly as a path
 tracer does (the light other parts send back is missing), and a field free to vary its material
 anywhere explains that error away with a partly diffuse, painted material. On the Blender
-benchmark's metal asset the fit's loss ends 4x below the loss of the true material, with copper,
+benchmark's metal asset the fit's loss ends 3.6x below the loss of the true material, with copper,
 gold and aluminium at metallic 0.2-0.8. Held to one material a part, the same loss picks metal
 (metallic error 0.16 on metal, 0.02 on dielectrics): a part's pixels together show whether its
 colour is in its reflections or in its diffuse light, which one pixel cannot.

@@ -141,3 +141,18 @@ def test_train_texture_with_parts_finds_the_metal_and_leaves_the_input_field(sce
         assert ("parts" in result.losses[0]) == (weight > 0)
     assert all(torch.equal(v, field.state_dict()[k]) for k, v in before.items())
     assert metallic[100.0] > 0.85 > metallic[0.0]
+
+
+def test_a_part_the_masks_hide_is_not_fitted(scene):
+    mesh, rm, parts, light, cams, refs = scene
+    config = compose_recipe("cpu", resolution=128, pixel_fraction=1.0)
+    from flashtex.render.gbuffer import surface
+
+    surf = surface(rm, cams, 128, 128)
+    on_paint = torch.zeros(surf.mask.shape, dtype=torch.bool)
+    on_paint[surf.mask] = parts[surf.vis.face[surf.mask]] == 1
+    term = ReconstructionTerm.from_config(refs, cams, light, config, masks=(~on_paint).float())
+    ctx = StepContext(0, None, rm, config, torch.Generator().manual_seed(0))
+    table, seen = fit_part_materials(term, ctx, parts, GLTF_RANGES)
+    assert seen.tolist() == [True, False]
+    assert float(table[0, 4]) > 0.9 and torch.allclose(table[1], torch.tensor([0.5, 0.5, 0.5, 0.54, 0.5]))
