@@ -12,7 +12,10 @@ time with the others at their truth. Also the truth with each part's metallic mo
 Fits (default): ``train_texture`` on the references under each variant named by ``--variants``
 (the names of :data:`VARIANTS`), then each part's mean albedo, roughness and metallic over
 random surface points, the final reconstruction loss, and the metallic error on metal and
-dielectric parts.
+dielectric parts. ``parts`` and ``part-specular`` are diagnostics that know the truth's parts
+(one constant material a part; a free albedo with one metallic and roughness a part); the
+``*parts*`` variants with ``lambda_parts`` are the library's own, which finds the parts itself
+(:mod:`flashtex.stage2.part_materials`).
 
     .venv/bin/python bench/bench_metal_fit.py [--resolution 256] [--iterations 150] [--variants base,gltf]
     .venv/bin/python bench/bench_metal_fit.py --landscape [--variants base]
