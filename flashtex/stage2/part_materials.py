@@ -30,8 +30,9 @@ from ..core.color import linear_to_display
 from ..mesh.surface_points import SurfaceSampler
 from ..render.gbuffer import RenderMesh, surface
 from ..render.shading import shade
+from ..texture.hashgrid import remap
 from ..texture.ranges import FieldRanges
-from .context import StepContext
+from .context import StepContext, requested
 
 _log = logging.getLogger("flashtex")
 
@@ -49,8 +50,8 @@ def table_materials(logits: torch.Tensor, ranges: FieldRanges) -> torch.Tensor:
     """(K, 5) materials (albedo 3, roughness, metallic) of (K, 5) logits, each squeezed into
     ``ranges`` by a sigmoid."""
     s = torch.sigmoid(logits)
-    (a0, a1), (r0, r1), (m0, m1) = ranges.albedo, ranges.roughness, ranges.metallic
-    return torch.cat([a0 + (a1 - a0) * s[:, :3], r0 + (r1 - r0) * s[:, 3:4], m0 + (m1 - m0) * s[:, 4:5]], 1)
+    albedo, roughness = remap(s[:, :3], ranges.albedo), remap(s[:, 3:4], ranges.roughness)
+    return torch.cat([albedo, roughness, remap(s[:, 4:5], ranges.metallic)], 1)
 
 
 def fit_part_materials(
@@ -92,8 +93,9 @@ def fit_part_materials(
         normal, view = surf.normals[chosen], surf.view_dirs[chosen]
         target = recon.target(res, mesh.device)[chosen]
         seen = torch.bincount(part, minlength=k) >= MIN_PART_PIXELS
-        area = torch.bincount(face_part, weights=face_areas(mesh), minlength=k)
-        area = area / area.sum().clamp(min=1e-12)
+        # Each part's share of the surface (the sampler's face weights are the faces' shares).
+        shares = SurfaceSampler(mesh.v_pos, mesh.t_pos_idx).weights.to(mesh.device)
+        area = torch.bincount(face_part, weights=shares, minlength=k)
     # The run's own weights: the metallic prior's pull relative to the views' (both per point).
     binary = cfg.lambda_metallic_binary / max(cfg.lambda_recon, 1e-12)
     m0, m1 = ranges.metallic
@@ -131,12 +133,6 @@ def inner_pixels(label: torch.Tensor) -> torch.Tensor:
     for dy, dx in ((0, 1), (2, 1), (1, 0), (1, 2)):
         same &= padded[:, dy : dy + h, dx : dx + w] == label
     return same
-
-
-def face_areas(mesh: RenderMesh) -> torch.Tensor:
-    """(F,) float64 the area of each face of ``mesh``."""
-    tri = mesh.v_pos[mesh.t_pos_idx].double()
-    return 0.5 * torch.linalg.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]).norm(dim=-1)
 
 
 def start_field(field: torch.nn.Module, mesh: RenderMesh, face_part: torch.Tensor, table: torch.Tensor,
@@ -185,8 +181,6 @@ class PartAnchorTerm:
         return self.sampler.points(face, bary)
 
     def __call__(self, ctx: StepContext) -> torch.Tensor | None:
-        from .context import requested
-
         out, part = requested(ctx, self.name), self._part
         want = self.table[part]
         held = self.seen[part][:, None].to(want.dtype)
