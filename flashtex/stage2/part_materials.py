@@ -40,9 +40,14 @@ PART_STEPS = 400  # Adam steps of the part fit (lr PART_LR)
 PART_LR = 0.05
 PART_PIXELS = 65536  # reference pixels the part fit shades, a fixed random subset
 START_STEPS = 200  # Adam steps that start the field at the part materials
-# Where the views cannot tell paint from a rough metal, a part starts nearer paint: the metallic
-# starts at a quarter of its range, and only a part whose views need metal goes there.
-START_METAL_LOGIT = -1.0986  # sigmoid: 0.25
+# The part fit's loss has two basins, paint and a lighter rough metal, and which one a fit from a
+# single start ends in depends on the views: from a quarter metallic, anti-aliased references of
+# red paint end in the metal one, at 1800x the paint's loss (tests/flashtex/test_part_materials.py).
+# So each part is fitted from each of these metallic starts (shares of the range) at once, and
+# keeps the first start's material unless a later one's loss is below START_GAIN times it: where
+# the views cannot tell paint from a rough metal, the part stays paint.
+START_METALLIC = (0.05, 0.9)
+START_GAIN = 0.99
 MIN_PART_PIXELS = 64  # a part seen by fewer reference pixels keeps no material of its own
 
 
@@ -98,26 +103,53 @@ def fit_part_materials(
         area = torch.bincount(face_part, weights=shares, minlength=k)
     # The run's own weights: the metallic prior's pull relative to the views' (both per point).
     binary = cfg.lambda_metallic_binary / max(cfg.lambda_recon, 1e-12)
-    m0, m1 = ranges.metallic
-    logits = torch.zeros(k, 5, device=mesh.device)
-    logits[:, 4] = START_METAL_LOGIT
-    logits.requires_grad_(True)
+    # Every start is a block of k rows, fitted at once: start s of part j is row s * k + j.
+    starts = len(START_METALLIC)
+    logits = torch.zeros(starts, k, 5, device=mesh.device)
+    logits[..., 4] = torch.logit(logits.new_tensor(START_METALLIC))[:, None]
+    logits = logits.reshape(starts * k, 5).requires_grad_(True)
+    area = area.repeat(starts)
     opt = torch.optim.Adam([logits], lr=PART_LR)
     for _ in range(PART_STEPS):
-        table = table_materials(logits, ranges)
-        m = table[part]
-        rgb = shade(normal, view, m[:, :3], m[:, 4:5], m[:, 3:4], light)
-        u = (table[:, 4] - m0) / (m1 - m0)
-        loss = ((linear_to_display(rgb) - target) ** 2).mean() + binary * (area * u * (1 - u)).sum()
+        loss = _part_losses(logits, ranges, part, normal, view, target, light, area, binary, k).sum()
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
     with torch.no_grad():
-        table = table_materials(logits, ranges)
+        losses = _part_losses(logits, ranges, part, normal, view, target, light, area, binary, k)
+        losses = losses.reshape(starts, k)
+        table = table_materials(logits, ranges).reshape(starts, k, 5)
+        every = torch.arange(k, device=mesh.device)
+        best = torch.zeros(k, dtype=torch.long, device=mesh.device)
+        for s in range(1, starts):
+            best = torch.where(losses[s] < START_GAIN * losses[best, every], s, best)
+        table = table[best, every]
         table[~seen] = table_materials(torch.zeros(1, 5, device=mesh.device), ranges)
-    _log.info("parts: %d, %d seen by the views; one material each fitted in %.1f s", k, int(seen.sum()),
-              time.perf_counter() - t0)  # fmt: skip
+    _log.info("parts: %d, %d seen by the views, %d from a metal start; one material each fitted in %.1f s",
+              k, int(seen.sum()), int((best[seen] > 0).sum()), time.perf_counter() - t0)  # fmt: skip
     return table, seen
+
+
+def _part_losses(logits: torch.Tensor, ranges: FieldRanges, part: torch.Tensor, normal: torch.Tensor,
+                 view: torch.Tensor, target: torch.Tensor, light, area: torch.Tensor,
+                 binary: float, parts: int) -> torch.Tensor:  # fmt: skip
+    """(S * K,) each row's share of the part fit's loss: the squared display error of its part's
+    pixels over all P pixels (times 3 channels), plus the metallic prior on its surface share.
+
+    ``logits`` (S * K, 5), S starts of K parts; ``part`` (P,) int64 each pixel's part;
+    ``normal``, ``view`` (P, 3) world space; ``target`` (P, 3) display RGB in [0, 1]; ``light``
+    the run's light for those pixels; ``area`` (S * K,) each row's part's surface share;
+    ``binary`` the prior's weight relative to the views'; ``parts`` K.
+    """
+    table = table_materials(logits, ranges)
+    losses = []
+    for block in table.split(parts):
+        m = block[part]
+        rgb = shade(normal, view, m[:, :3], m[:, 4:5], m[:, 3:4], light)
+        error = ((linear_to_display(rgb) - target) ** 2).sum(1) / (3 * max(len(part), 1))
+        losses.append(torch.zeros(parts, dtype=error.dtype, device=error.device).index_add_(0, part, error))
+    u = (table[:, 4] - ranges.metallic[0]) / (ranges.metallic[1] - ranges.metallic[0])
+    return torch.cat(losses) + binary * area * u * (1 - u)
 
 
 def inner_pixels(label: torch.Tensor) -> torch.Tensor:

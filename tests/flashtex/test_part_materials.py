@@ -10,10 +10,10 @@ from flashtex.light.prefiltered import EnvironmentLight
 from flashtex.mesh.parts import connected_labels, face_parts
 from flashtex.mesh.triangle_mesh import Mesh
 from flashtex.render.cameras import canonical_cameras
-from flashtex.render.gbuffer import RenderMesh, render_views
+from flashtex.render.gbuffer import RenderMesh, render_views, surface
 from flashtex.stage2.config import OptimizeConfig, compose_recipe
 from flashtex.stage2.context import StepContext
-from flashtex.stage2.part_materials import PartAnchorTerm, fit_part_materials, start_field
+from flashtex.stage2.part_materials import PartAnchorTerm, fit_part_materials, inner_pixels, start_field
 from flashtex.stage2.reconstruction import ReconstructionTerm
 from flashtex.stage2.train import train_texture
 from flashtex.texture.hashgrid import HashGridConfig, HashGridField
@@ -84,12 +84,33 @@ def scene():
     return mesh, rm, torch.from_numpy(truth), light, cams, refs
 
 
-def test_the_part_fit_recovers_each_part_material_from_the_pack_s_own_renders(scene):
-    mesh, rm, parts, light, cams, refs = scene
+def part_fit(scene, refs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    mesh, rm, parts, light, cams, _ = scene
     config = compose_recipe("cpu", resolution=128, pixel_fraction=1.0)
     term = ReconstructionTerm.from_config(refs, cams, light, config)
     ctx = StepContext(0, None, rm, config, torch.Generator().manual_seed(0))
-    table, seen = fit_part_materials(term, ctx, parts, GLTF_RANGES)
+    return fit_part_materials(term, ctx, parts, GLTF_RANGES)
+
+
+@pytest.fixture(scope="module")
+def clean_fit(scene):
+    return part_fit(scene, scene[-1])
+
+
+def test_inner_pixels_leaves_out_silhouettes_and_part_borders():
+    label = torch.full((1, 6, 7), -1)
+    label[0, 1:5, 1:4] = 0
+    label[0, 1:5, 4:6] = 1
+    inner = inner_pixels(label)[0]
+    want = torch.zeros(6, 7, dtype=torch.bool)
+    want[2:4, 2] = True  # part 0's pixels whose 4 neighbours are part 0 (column 3 touches part 1)
+    assert torch.equal(inner, want)
+    whole = inner_pixels(torch.full((2, 3, 3), 2))  # one part fills each image: its frame is a border
+    assert whole.sum() == 2 and whole[:, 1, 1].all()
+
+
+def test_the_part_fit_recovers_each_part_material_from_the_pack_s_own_renders(clean_fit):
+    table, seen = clean_fit
     assert seen.tolist() == [True, True]
     gold, paint = table
     assert float(gold[4]) > 0.9 and float(paint[4]) < 0.05
@@ -97,6 +118,29 @@ def test_the_part_fit_recovers_each_part_material_from_the_pack_s_own_renders(sc
     assert torch.allclose(paint[:3], torch.tensor(PAINT), atol=0.03)
     assert float(gold[3]) == pytest.approx(0.25, abs=0.06)
     assert float(paint[3]) == pytest.approx(0.35, abs=0.06)
+
+
+def test_the_part_fit_ignores_what_borders_and_silhouettes_show(scene, clean_fit):
+    # A path tracer's or a camera's pixel on a border mixes two surfaces: planted here as white.
+    mesh, rm, parts, light, cams, refs = scene
+    surf = surface(rm, cams, 128, 128)
+    label = torch.where(surf.mask, parts[surf.vis.face.clamp(min=0)], -1)
+    border = (label >= 0) & ~inner_pixels(label)
+    assert int(border.sum()) > 900
+    table, _ = part_fit(scene, torch.where(border[..., None], 1.0, refs))
+    assert torch.allclose(table, clean_fit[0], atol=1e-4)
+
+
+def test_the_part_fit_finds_paint_in_anti_aliased_views(scene):
+    # From a quarter metallic alone the paint ends in the rough metal basin (metallic 0.96, loss
+    # 1800x the paint's); the fit from each start keeps the paint.
+    mesh, rm, parts, light, cams, _ = scene
+    fine = render_views(rm, TwoMaterials(), cams, light, 512)
+    refs = torch.nn.functional.avg_pool2d(fine.permute(0, 3, 1, 2), 4).permute(0, 2, 3, 1)
+    table, _ = part_fit(scene, refs.contiguous())
+    gold, paint = table
+    assert float(gold[4]) > 0.9 and float(paint[4]) < 0.05
+    assert torch.allclose(paint[:3], torch.tensor(PAINT), atol=0.03)
 
 
 def test_start_field_and_the_anchor(scene):
@@ -146,8 +190,6 @@ def test_train_texture_with_parts_finds_the_metal_and_leaves_the_input_field(sce
 def test_a_part_the_masks_hide_is_not_fitted(scene):
     mesh, rm, parts, light, cams, refs = scene
     config = compose_recipe("cpu", resolution=128, pixel_fraction=1.0)
-    from flashtex.render.gbuffer import surface
-
     surf = surface(rm, cams, 128, 128)
     on_paint = torch.zeros(surf.mask.shape, dtype=torch.bool)
     on_paint[surf.mask] = parts[surf.vis.face[surf.mask]] == 1
