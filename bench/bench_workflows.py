@@ -4,8 +4,11 @@ ComfyUI server on this machine: what an artist waits for from Run to the GLB.
     .venv/bin/python bench/bench_workflows.py [--runs 1] [--only flashtex_reference_images]
 
 Each run starts from a fresh server (nothing cached); the time is ComfyUI's own "Prompt executed
-in" for the prompt. Prints one line per workflow (median over the runs) and the JSON of them all.
-The workflows' notes quote these figures (scripts/build_workflows.py, CPU_TIMES).
+in" for the prompt. Prints one line per workflow (median over the runs), the pack's own timed
+stages of each run from the server's log (the shadows, the part fit, the unseen fill), and the
+JSON of them all. The workflows' notes quote these figures (scripts/build_workflows.py, CPU_TIMES).
+Time it with nothing else running: two processes each asking torch for both cores of a 2-core
+machine run several times slower than one after the other.
 """
 
 from __future__ import annotations
@@ -25,6 +28,8 @@ sys.path[:0] = [str(REPO), str(REPO / "tests")]
 from comfy_server import ComfyServer  # noqa: E402
 
 MODEL_FREE = ("flashtex_reference_images", "flashtex_relight_preview")
+# The pack's log lines that time a stage: "shadows ... measured in 24.8 s", "... fitted in 51.4 s".
+STAGE = re.compile(r"^(shadows at .*|parts: .*|.*filled from the nearest seen surface .*)$", re.MULTILINE)
 # ComfyUI writes "12.34 seconds" under a minute and "HH:MM:SS" above.
 EXECUTED = re.compile(r"Prompt executed in ([0-9.]+ seconds|[0-9]+:[0-9]{2}:[0-9]{2})")
 
@@ -37,7 +42,7 @@ def seconds(text: str) -> float:
     return 3600.0 * h + 60.0 * m + s
 
 
-def run_once(name: str) -> float:
+def run_once(name: str) -> tuple[float, list[str]]:
     graph = json.loads((REPO / "workflows" / "api" / f"{name}.json").read_text())
     server = ComfyServer(Path(tempfile.mkdtemp(prefix="flashtex-bench-")))
     server.start()
@@ -46,9 +51,10 @@ def run_once(name: str) -> float:
         if not result.ok:
             raise RuntimeError(f"{name}: {result.error_text()[:2000]}")
         for _ in range(20):  # the log line follows the history entry
-            found = EXECUTED.findall(server.log_tail(400))
+            log = server.log_tail(400)
+            found = EXECUTED.findall(log)
             if found:
-                return seconds(found[-1])
+                return seconds(found[-1]), STAGE.findall(log)
             time.sleep(0.5)
         raise RuntimeError(f"{name}: no 'Prompt executed in' line in the server log")
     finally:
@@ -62,9 +68,14 @@ def main() -> int:
     args = parser.parse_args()
     figures = {}
     for name in [args.only] if args.only else MODEL_FREE:
-        times = [run_once(name) for _ in range(args.runs)]
-        figures[name] = {"median_s": statistics.median(times), "runs_s": times}
+        runs = [run_once(name) for _ in range(args.runs)]
+        times = [t for t, _ in runs]
+        stages = [s for _, s in runs]
+        figures[name] = {"median_s": statistics.median(times), "runs_s": times, "stages": stages}
         print(f"{name}: {statistics.median(times):.0f} s (median of {len(times)})", flush=True)
+        for i, (_, stages) in enumerate(runs):
+            for line in stages:
+                print(f"  run {i + 1}: {line}", flush=True)
     print(json.dumps(figures))
     return 0
 

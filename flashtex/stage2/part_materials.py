@@ -144,7 +144,7 @@ def _part_losses(logits: torch.Tensor, ranges: FieldRanges, part: torch.Tensor, 
     table = table_materials(logits, ranges)
     losses = []
     for block in table.split(parts):
-        m = block[part]
+        m = block.index_select(0, part)  # backward: an index_add, ~25x cheaper than block[part]'s
         rgb = shade(normal, view, m[:, :3], m[:, 4:5], m[:, 3:4], light)
         error = ((linear_to_display(rgb) - target) ** 2).sum(1) / (3 * max(len(part), 1))
         losses.append(torch.zeros(parts, dtype=error.dtype, device=error.device).index_add_(0, part, error))
