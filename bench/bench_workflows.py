@@ -29,7 +29,9 @@ from comfy_server import ComfyServer  # noqa: E402
 
 MODEL_FREE = ("flashtex_reference_images", "flashtex_relight_preview")
 # The pack's log lines that time a stage: "shadows ... measured in 24.8 s", "... fitted in 51.4 s".
-STAGE = re.compile(r"^(shadows at .*|parts: .*|.*filled from the nearest seen surface .*)$", re.MULTILINE)
+STAGE = re.compile(
+    r"^(shadows at .*|parts: .*|field started at .*|.*filled from the nearest seen surface .*)$", re.MULTILINE
+)
 # ComfyUI writes "12.34 seconds" under a minute and "HH:MM:SS" above.
 EXECUTED = re.compile(r"Prompt executed in ([0-9.]+ seconds|[0-9]+:[0-9]{2}:[0-9]{2})")
 

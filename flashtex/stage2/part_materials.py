@@ -75,6 +75,8 @@ def fit_part_materials(
         ``(table, seen)``: (K, 5) float32 materials, and (K,) bool, the parts the views show
         enough of (:data:`MIN_PART_PIXELS`); an unseen part's row is the ranges' middle.
     """
+    if recon.use_occlusion:
+        recon.occlusion(ctx)  # the shadows are the reconstruction's, made once: timed on their own
     t0 = time.perf_counter()
     mesh, cfg = ctx.mesh, ctx.config
     res = cfg.resolution

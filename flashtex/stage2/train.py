@@ -15,6 +15,8 @@ in [0, 1], one per camera of ``cameras``; previews (H, W, 3) float32 display sRG
 from __future__ import annotations
 
 import copy
+import logging
+import time
 from collections.abc import Callable
 from dataclasses import asdict
 
@@ -37,6 +39,8 @@ from .reconstruction import ReconstructionTerm, view_masks
 from .regularisers import AlbedoSmoothnessTerm
 from .schedule import Schedule
 from .sds import Guidance, SDSConfig, SDSTerm
+
+_log = logging.getLogger("flashtex")
 
 # The kinds whose renders a progress preview shows, first choice first.
 PREVIEW_KINDS = ("sds", "recon")
@@ -132,8 +136,10 @@ def _part_start(field: torch.nn.Module, rm: RenderMesh, recon: ReconstructionTer
     generator = torch.Generator().manual_seed(config.seed + 1)
     ctx = StepContext(0, field, rm, config, generator)
     table, seen = fit_part_materials(recon, ctx, face_part, ranges_of(field))
+    t0 = time.perf_counter()
     started = copy.deepcopy(field).to(rm.device)
     start_field(started, rm, face_part, table, generator)
+    _log.info("field started at the part materials in %.1f s", time.perf_counter() - t0)
     terms.append(PartAnchorTerm(rm, face_part, table, seen, config.lambda_parts))
     return started
 
