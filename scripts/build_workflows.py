@@ -293,10 +293,9 @@ Highlights should move over a still texture: if shading stays put, light is bake
 
 # Measured with bench/bench_workflows.py on this project's 2-core CPU machine (docs/benchmarks.md).
 CPU_TIMES = {
-    "ref_cpu": "about 11 min (391 s in one run before one material a part: 400 iterations at 4 x 512^2 with "
-    "occlusion, a quarter of the pixels a step on the CPU, a 2048^2 bake and a 24-frame turntable; the part fit "
-    "adds 290 s)",
-    "relight_cpu": "4 s (one run: the built-in textured vase, 24 frames at 512^2)",
+    "ref_cpu": "about 10 min (594 s in one run: one material a part, 400 iterations at 4 x 512^2 with "
+    "occlusion, a quarter of the pixels a step on the CPU, a 2048^2 bake and a 24-frame turntable)",
+    "relight_cpu": "8 s (median of 3 runs: the built-in textured vase, 24 frames at 512^2)",
 }
 
 
