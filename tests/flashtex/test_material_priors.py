@@ -107,6 +107,7 @@ def test_points_must_be_positive(ball):
 def test_metallic_binary_follows_the_fields_metallic_range(ball):
     field = Constant(0.9)
     field.ranges = PAPER_RANGES  # a paper-range field is as metal as it can be at 0.9
-    assert float(MetallicBinaryTerm(ball, weight=1.0, points=64).loss(field, gen())) == pytest.approx(0.0)
+    term = MetallicBinaryTerm(ball, weight=1.0, points=64)
+    assert float(term.loss(field, gen()).detach()) == pytest.approx(0.0)
     field.ranges = GLTF_RANGES
-    assert float(MetallicBinaryTerm(ball, weight=1.0, points=64).loss(field, gen())) == pytest.approx(0.09)
+    assert float(term.loss(field, gen()).detach()) == pytest.approx(0.09)
