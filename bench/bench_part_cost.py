@@ -71,7 +71,7 @@ def main() -> int:
     refs = render_views(mesh, truth, cams, light, res)
     print(f"vase, 4 x {res}^2, {args.iterations} iterations, torch threads {torch.get_num_threads()}")
     totals: dict[float, list[float]] = {0.0: [], WORKFLOW_PARTS: []}
-    stages: dict[str, list[float]] = {name: [] for name in STAGES}
+    stages: dict[str, list[float]] = {"part fit": [], "field start": []}  # of the runs with parts
     for run in range(args.runs):
         for weight in totals:
             config = compose_recipe("cpu", iterations=args.iterations, resolution=res, seed=0, jitter_deg=0.0,
@@ -85,10 +85,10 @@ def main() -> int:
             timed = ", ".join(f"{k} {v:.1f} s" for k, v in handler.seconds.items())
             print(f"run {run + 1}, lambda_parts {weight:g}: {totals[weight][-1]:.1f} s ({timed})", flush=True)
             if weight:
-                for name in ("part fit", "field start"):
-                    stages[name].append(handler.seconds[name])
+                for name, seconds in stages.items():
+                    seconds.append(handler.seconds[name])
     without, with_parts = (statistics.median(totals[w]) for w in totals)
-    fit, start = (statistics.median(stages[n]) for n in ("part fit", "field start"))
+    fit, start = (statistics.median(seconds) for seconds in stages.values())
     per_step = (with_parts - without - fit - start) / args.iterations
     print(f"\nmedians of {args.runs}: without {without:.1f} s, with {with_parts:.1f} s, "
           f"difference {with_parts - without:.1f} s")  # fmt: skip

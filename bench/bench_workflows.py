@@ -75,8 +75,8 @@ def main() -> int:
         stages = [s for _, s in runs]
         figures[name] = {"median_s": statistics.median(times), "runs_s": times, "stages": stages}
         print(f"{name}: {statistics.median(times):.0f} s (median of {len(times)})", flush=True)
-        for i, (_, stages) in enumerate(runs):
-            for line in stages:
+        for i, lines in enumerate(stages):
+            for line in lines:
                 print(f"  run {i + 1}: {line}", flush=True)
     print(json.dumps(figures))
     return 0
