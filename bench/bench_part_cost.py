@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import re
 import statistics
 import sys
 import time
@@ -25,6 +24,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from flashtex.core.stage_times import find_stages  # noqa: E402
 from flashtex.light.builtin import default_light  # noqa: E402
 from flashtex.mesh.vase import vase_mesh  # noqa: E402
 from flashtex.render.cameras import canonical_cameras  # noqa: E402
@@ -36,11 +36,6 @@ from flashtex.texture.hashgrid import HashGridConfig, HashGridField  # noqa: E40
 from flashtex.texture.procedural import ProceduralField  # noqa: E402
 
 WORKFLOW_PARTS = 100.0  # lambda_parts of workflows/api/flashtex_reference_images.json
-STAGES = {
-    "shadows": re.compile(r"^shadows at .* measured in ([0-9.]+) s"),
-    "part fit": re.compile(r"^parts: .* fitted in ([0-9.]+) s"),
-    "field start": re.compile(r"^field started at the part materials in ([0-9.]+) s"),
-}
 
 
 class StageTimes(logging.Handler):
@@ -51,10 +46,8 @@ class StageTimes(logging.Handler):
         self.seconds: dict[str, float] = {}
 
     def emit(self, record: logging.LogRecord) -> None:
-        for name, pattern in STAGES.items():
-            found = pattern.match(record.getMessage())
-            if found:
-                self.seconds[name] = float(found.group(1))
+        for stage in find_stages(record.getMessage()):
+            self.seconds[stage.name] = stage.seconds
 
 
 def main() -> int:

@@ -27,11 +27,9 @@ sys.path[:0] = [str(REPO), str(REPO / "tests")]
 
 from comfy_server import ComfyServer  # noqa: E402
 
+from flashtex.core.stage_times import find_stages  # noqa: E402
+
 MODEL_FREE = ("flashtex_reference_images", "flashtex_relight_preview")
-# The pack's log lines that time a stage: "shadows ... measured in 24.8 s", "... fitted in 51.4 s".
-STAGE = re.compile(
-    r"^(shadows at .*|parts: .*|field started at .*|.*filled from the nearest seen surface .*)$", re.MULTILINE
-)
 # ComfyUI writes "12.34 seconds" under a minute and "HH:MM:SS" above.
 EXECUTED = re.compile(r"Prompt executed in ([0-9.]+ seconds|[0-9]+:[0-9]{2}:[0-9]{2})")
 
@@ -56,7 +54,7 @@ def run_once(name: str) -> tuple[float, list[str]]:
             log = server.log_tail(400)
             found = EXECUTED.findall(log)
             if found:
-                return seconds(found[-1]), STAGE.findall(log)
+                return seconds(found[-1]), [stage.line for stage in find_stages(log)]
             time.sleep(0.5)
         raise RuntimeError(f"{name}: no 'Prompt executed in' line in the server log")
     finally:

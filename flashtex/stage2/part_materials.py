@@ -27,6 +27,7 @@ import time
 import torch
 
 from ..core.color import linear_to_display
+from ..core.stage_times import STAGE_MESSAGES
 from ..mesh.surface_points import SurfaceSampler
 from ..render.gbuffer import RenderMesh, surface
 from ..render.shading import shade
@@ -127,8 +128,8 @@ def fit_part_materials(
             best = torch.where(losses[s] < START_GAIN * losses[best, every], s, best)
         table = table[best, every]
         table[~seen] = table_materials(torch.zeros(1, 5, device=mesh.device), ranges)
-    _log.info("parts: %d, %d seen by the views, %d from a metal start; one material each fitted in %.1f s",
-              k, int(seen.sum()), int((best[seen] > 0).sum()), time.perf_counter() - t0)  # fmt: skip
+    metal_starts = int((best[seen] > 0).sum())
+    _log.info(STAGE_MESSAGES["part fit"], k, int(seen.sum()), metal_starts, time.perf_counter() - t0)
     return table, seen
 
 

@@ -20,6 +20,7 @@ from ..core import draws
 from ..core.checks import check_choice, check_shape
 from ..core.color import linear_to_display, srgb_to_linear_torch
 from ..core.devices import concrete
+from ..core.stage_times import STAGE_MESSAGES
 from ..render.cameras import Cameras, jittered
 from ..render.gbuffer import Surface, surface
 from ..render.occlusion import ShadowMaps, ViewOcclusion
@@ -248,7 +249,7 @@ class ReconstructionTerm:
             self._occlusion[key] = ViewOcclusion(
                 ctx.mesh, cams, cfg.resolution, self.light, indirect, backend=cfg.backend, surf=surf
             )
-            _log.info("shadows at %d reference views measured in %.1f s", len(cams), time.perf_counter() - t0)
+            _log.info(STAGE_MESSAGES["shadows"], len(cams), time.perf_counter() - t0)
         return self._occlusion[key]
 
     def sampled_specular(self, ctx: StepContext) -> SampledSpecular:

@@ -22,6 +22,7 @@ from dataclasses import asdict
 
 import torch
 
+from ..core.stage_times import STAGE_MESSAGES
 from ..light.builtin import default_light
 from ..light.prefiltered import EnvironmentLight
 from ..mesh.parts import face_parts
@@ -139,7 +140,7 @@ def _part_start(field: torch.nn.Module, rm: RenderMesh, recon: ReconstructionTer
     t0 = time.perf_counter()
     started = copy.deepcopy(field).to(rm.device)
     start_field(started, rm, face_part, table, generator)
-    _log.info("field started at the part materials in %.1f s", time.perf_counter() - t0)
+    _log.info(STAGE_MESSAGES["field start"], time.perf_counter() - t0)
     terms.append(PartAnchorTerm(rm, face_part, table, seen, config.lambda_parts))
     return started
 
