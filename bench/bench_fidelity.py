@@ -113,6 +113,12 @@ def main() -> None:
         default=100.0,
         help="--blender: weight of one material a part, lambda_parts (the reference-images workflow: 100)",
     )
+    ap.add_argument(
+        "--ssim",
+        type=float,
+        default=None,
+        help="--blender: SSIM's share of the reconstruction loss, ssim_weight (default: the pack's)",
+    )
     args = ap.parse_args()
     if args.blender:
         import blender_fidelity
@@ -137,6 +143,7 @@ def main() -> None:
             args.specular,
             args.ranges,
             args.parts,
+            d.ssim_weight if args.ssim is None else args.ssim,
         )
         blender_fidelity.print_table(blender_fidelity.run(settings), settings)
         return

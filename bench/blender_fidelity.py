@@ -79,6 +79,7 @@ class Settings:
     specular: str = "split_sum"  # OptimizeConfig.specular (the reference-images workflow's)
     ranges: str = "gltf"  # HashGridConfig.ranges (the reference-images workflow's)
     parts: float = 100.0  # OptimizeConfig.lambda_parts (the reference-images workflow's)
+    ssim_weight: float = 0.2  # OptimizeConfig.ssim_weight (the reference-images workflow's)
 
 
 def write_exr(path: Path, image: np.ndarray) -> None:
@@ -233,6 +234,7 @@ def run(settings: Settings) -> list[dict]:
                 pixel_fraction=settings.pixel_fraction,
                 specular=settings.specular,
                 lambda_parts=settings.parts,
+                ssim_weight=settings.ssim_weight,
             ),
             warmup=settings.iterations,
         )
@@ -280,7 +282,7 @@ def print_table(rows: list[dict], settings: Settings) -> None:
         f"occlusion {'on' if settings.occlusion else 'off'}; jitter {settings.jitter_deg:g} deg, "
         f"{settings.pixel_jitter:g} px; fill {settings.fill:g}; seed {settings.seed}; "
         f"{settings.pixel_fraction:g} of the pixels a step; specular {settings.specular}; "
-        f"ranges {settings.ranges}; parts {settings.parts:g}"
+        f"ranges {settings.ranges}; parts {settings.parts:g}; SSIM {settings.ssim_weight:g}"
     )
     print("masked PSNR (dB, display sRGB) against Cycles' render of the ground-truth GLB")
     print(
