@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import subprocess
 import tempfile
 import time
@@ -275,6 +276,12 @@ def run(settings: Settings) -> list[dict]:
     return rows
 
 
+def _cell(x: float, width: int, digits: int) -> str:
+    """``x`` right-aligned in ``width`` with ``digits`` decimals, or "-" where it is nan (an asset
+    without metal has no metal pixels to measure)."""
+    return f"{'-':>{width}s}" if math.isnan(x) else f"{x:{width}.{digits}f}"
+
+
 def print_table(rows: list[dict], settings: Settings) -> None:
     print(
         f"\nBlender Cycles ({settings.samples} spp, denoised) at {settings.held_out} held-out views, "
@@ -305,9 +312,11 @@ def print_table(rows: list[dict], settings: Settings) -> None:
         mm, md = r["metallic_mae"]
         parts = [r.get(k, float("nan")) for k in ("ceiling_metal", "ceiling_rest", "ours_same_metal",
                  "ours_same_rest", "ours_turned_metal", "ours_turned_rest")]  # fmt: skip
+        widths = (6, 6, 10, 6, 12, 6)
+        cells = [_cell(x, w, 2) for x, w in zip(parts, widths, strict=True)]
         print(
-            f"{r['asset']:13s} {r['ceiling']:7.2f} {parts[0]:6.2f} {parts[1]:6.2f} | {parts[2]:10.2f} "
-            f"{parts[3]:6.2f} {parts[4]:12.2f} {parts[5]:6.2f} | {mm:18.3f} {md:10.3f}"
+            f"{r['asset']:13s} {r['ceiling']:7.2f} {cells[0]} {cells[1]} | {cells[2]} {cells[3]} {cells[4]} "
+            f"{cells[5]} | {_cell(mm, 18, 3)} {_cell(md, 10, 3)}"
         )
     out = REPO / "bench" / "out"
     out.mkdir(exist_ok=True)
