@@ -117,7 +117,7 @@ def main() -> None:
         "--ssim",
         type=float,
         default=None,
-        help="--blender: SSIM's share of the reconstruction loss, ssim_weight (default: the pack's)",
+        help="--blender: SSIM's share of the reconstruction loss, ssim_weight (default: the specular's)",
     )
     args = ap.parse_args()
     if args.blender:
@@ -143,7 +143,7 @@ def main() -> None:
             args.specular,
             args.ranges,
             args.parts,
-            d.ssim_weight if args.ssim is None else args.ssim,
+            compose_recipe("cpu", specular=args.specular, ssim_weight=args.ssim).ssim_weight,
         )
         blender_fidelity.print_table(blender_fidelity.run(settings), settings)
         return

@@ -67,9 +67,9 @@ VARIANTS: dict[str, tuple[dict, dict]] = {
     "coarse": ({"levels": 8}, {}),
     "parts": ({"parts": True}, {"lr": 0.05}),
     "parts-gltf": ({"ranges": "gltf"}, {"lambda_parts": 100.0}),
-    "sampled": ({"ranges": "gltf"}, {"specular": "sampled"}),
+    "sampled": ({"ranges": "gltf"}, {"specular": "sampled", "ssim_weight": 0.2}),
     "sampled-no-ssim": ({"ranges": "gltf"}, {"specular": "sampled", "ssim_weight": 0.0}),
-    "sampled-parts": ({"ranges": "gltf"}, {"specular": "sampled", "lambda_parts": 100.0}),
+    "sampled-parts": ({"ranges": "gltf"}, {"specular": "sampled", "lambda_parts": 100.0, "ssim_weight": 0.2}),
     "sampled-parts-no-ssim": (
         {"ranges": "gltf"},
         {"specular": "sampled", "lambda_parts": 100.0, "ssim_weight": 0.0},

@@ -80,7 +80,7 @@ class Settings:
     specular: str = "split_sum"  # OptimizeConfig.specular (the reference-images workflow's)
     ranges: str = "gltf"  # HashGridConfig.ranges (the reference-images workflow's)
     parts: float = 100.0  # OptimizeConfig.lambda_parts (the reference-images workflow's)
-    ssim_weight: float = 0.2  # OptimizeConfig.ssim_weight (the reference-images workflow's)
+    ssim_weight: float = 0.2  # OptimizeConfig.ssim_weight (the split sum's: SPECULAR_SSIM)
 
 
 def write_exr(path: Path, image: np.ndarray) -> None:

@@ -9,6 +9,8 @@ import torch
 from ..core.settings import check_settings, setting
 
 SPECULAR_MODELS = ("split_sum", "sampled")
+# SSIM's share of the reconstruction loss under each specular where ssim_weight is None.
+SPECULAR_SSIM = {"split_sum": 0.2, "sampled": 0.0}
 
 
 # Stage2Settings' pixels_per_step: the share of the reference views' pixels a step shades, None
@@ -54,7 +56,13 @@ class OptimizeConfig:
         1000.0, low=0.0, high=1e5, paper=1000.0, term="recon",
         tooltip="Weight of the reference-view loss (paper: 1000).",
     )  # fmt: skip
-    ssim_weight: float = setting(0.2, low=0.0, high=10.0, term="recon", tooltip="SSIM's share of that loss.")
+    # SSIM compares local means, variances and covariances. The sampled specular's render is a
+    # Monte Carlo mean, whose noise SSIM reads as structure: with it the fit kept metals dark and
+    # dielectric (docs/benchmarks.md, Metals). None: the specular's own (SPECULAR_SSIM).
+    ssim_weight: float | None = setting(
+        None, low=0.0, high=10.0, term="recon",
+        tooltip="SSIM's share of that loss; none: 0.2 with the split sum, 0 with the sampled specular.",
+    )  # fmt: skip
     lambda_reg: float = setting(
         10.0, low=0.0, high=1e5, paper=10.0, term="reg",
         tooltip="Weight of the albedo smoothness regulariser (paper: 10).",
@@ -120,10 +128,11 @@ class OptimizeConfig:
     # the reference views see there: the reflections of one part in another, which metals show.
     specular: str = setting(
         "split_sum", choices=SPECULAR_MODELS, term="recon",
-        tooltip="The reconstruction's specular. split_sum: the sky along the mirror direction. sampled "
-        "(experimental): also the parts of the mesh each pixel's reflection sees, lit as the reference views "
-        "show them; it renders metal next to other parts closer to a path tracer, but fits metals worse so "
-        "far (docs/benchmarks.md, Metals).",
+        tooltip="The reconstruction's specular. split_sum: the sky along the mirror direction. sampled: also "
+        "the parts of the mesh each pixel's reflection sees, lit as the reference views show them (fitted "
+        "without SSIM, which would read its noise as detail); with one material a part it fitted the "
+        "Blender benchmark's metal asset 0.3-0.8 dB closer than the split sum, at about 1.6x the time "
+        "(docs/benchmarks.md, Metals).",
     )  # fmt: skip
     specular_samples: int = setting(
         8, low=1, high=64, term="recon", tooltip="Lobe samples a pixel a step, in two independent halves."
@@ -148,6 +157,12 @@ class OptimizeConfig:
         check_settings(self)
 
     @property
+    def ssim(self) -> float:
+        """SSIM's share of the reconstruction loss: ``ssim_weight``, or where it is None the
+        specular's own (:data:`SPECULAR_SSIM`)."""
+        return SPECULAR_SSIM[self.specular] if self.ssim_weight is None else self.ssim_weight
+
+    @property
     def fraction(self) -> float:
         """The share of pixels a step shades (1 where :func:`compose_recipe` has not filled it in)."""
         return 1.0 if self.pixel_fraction is None else self.pixel_fraction
@@ -155,17 +170,22 @@ class OptimizeConfig:
 
 def compose_recipe(device: torch.device | str, **settings) -> OptimizeConfig:
     """The run's recipe: :class:`OptimizeConfig` of ``settings`` (field values; unknown names are
-    an error) with what depends on the device filled in (``pixel_fraction`` None:
-    :func:`auto_pixel_fraction`), checked. The demo, the nodes and the benches all call this.
+    an error) with the defaults that depend on something else filled in (``pixel_fraction`` None:
+    the device's, :func:`auto_pixel_fraction`; ``ssim_weight`` None: the specular's), checked. The
+    demo, the nodes and the benches all call this.
 
     Example:
         >>> compose_recipe("cpu", resolution=1024).pixel_fraction
         0.125
+        >>> compose_recipe("cpu").ssim_weight, compose_recipe("cpu", specular="sampled").ssim_weight
+        (0.2, 0.0)
     """
     config = OptimizeConfig(**settings)
+    config.validate()
     if config.pixel_fraction is None:
         config = replace(config, pixel_fraction=auto_pixel_fraction(device, config.resolution))
-    config.validate()
+    if config.ssim_weight is None:
+        config = replace(config, ssim_weight=config.ssim)
     return config
 
 

@@ -26,7 +26,7 @@ from ..render.gbuffer import Surface, surface
 from ..render.occlusion import ShadowMaps, ViewOcclusion
 from ..render.sampled_specular import SampledSpecular, ViewRadiance, blocker_for
 from ..render.shading import perturb_normal, shade
-from .config import SPECULAR_MODELS, OptimizeConfig
+from .config import SPECULAR_MODELS, SPECULAR_SSIM, OptimizeConfig
 from .context import StepContext
 from .pixel_tiles import PixelTiles
 
@@ -120,7 +120,8 @@ class ReconstructionTerm:
             device; resized to the render resolution and moved to the mesh's device on first use.
         cameras: the N cameras the references were made from.
         light: the light they were made under, on the mesh's device.
-        weight, ssim_weight: the term's weight (the paper's lambda_recon) and SSIM's share.
+        weight, ssim_weight: the term's weight (the paper's lambda_recon) and SSIM's share (None:
+            the specular's, :data:`~flashtex.stage2.config.SPECULAR_SSIM`).
         jitter_deg, pixel_jitter: how far each step moves the cameras (:func:`jittered`).
         occlusion: shadow the renders by the mesh itself (:meth:`occlusion`), as a path tracer's
             or a camera's references are.
@@ -148,7 +149,7 @@ class ReconstructionTerm:
             cameras,
             light,
             weight=config.lambda_recon,
-            ssim_weight=config.ssim_weight,
+            ssim_weight=config.ssim,
             jitter_deg=config.jitter_deg,
             pixel_jitter=config.pixel_jitter,
             occlusion=config.occlusion,
@@ -164,7 +165,7 @@ class ReconstructionTerm:
         cameras: Cameras,
         light,
         weight: float = _D.lambda_recon,
-        ssim_weight: float = _D.ssim_weight,
+        ssim_weight: float | None = None,
         jitter_deg: float = _D.jitter_deg,
         pixel_jitter: float = _D.pixel_jitter,
         occlusion: bool = _D.occlusion,
@@ -181,7 +182,9 @@ class ReconstructionTerm:
                 f"got {references.shape[0]} reference views for {len(cameras)} cameras; they must match "
                 "(split a 2x2 sheet into 4 views with flashtex.render.sheet.split_grid)"
             )
-        self.weight, self.ssim_weight = float(weight), float(ssim_weight)
+        check_choice("specular", specular, SPECULAR_MODELS)
+        self.weight = float(weight)
+        self.ssim_weight = SPECULAR_SSIM[specular] if ssim_weight is None else float(ssim_weight)
         self.jitter_deg, self.pixel_jitter, self.use_occlusion = (
             float(jitter_deg),
             float(pixel_jitter),
@@ -198,7 +201,6 @@ class ReconstructionTerm:
         self._tiles: dict[tuple[int, torch.device], tuple[PixelTiles, torch.Tensor, torch.Tensor]] = {}
         self._tile_masks: dict[tuple[int, torch.device], torch.Tensor] = {}
         self.last_render: torch.Tensor | None = None
-        check_choice("specular", specular, SPECULAR_MODELS)
         self.specular, self.specular_samples = specular, int(specular_samples)
         self._sampled: dict[tuple[int, torch.device], SampledSpecular] = {}
 

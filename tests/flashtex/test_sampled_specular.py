@@ -21,7 +21,7 @@ from flashtex.render.sampled_specular import (
     shade_sampled,
 )
 from flashtex.render.shading import dot, shade
-from flashtex.stage2.config import OptimizeConfig
+from flashtex.stage2.config import OptimizeConfig, compose_recipe
 from flashtex.stage2.train import train_texture
 from flashtex.texture.hashgrid import HashGridConfig, HashGridField
 from flashtex.texture.procedural import ProceduralField
@@ -218,3 +218,21 @@ def test_two_independent_estimates_leave_the_noise_out_of_the_loss():
     assert np.mean(square_losses) == pytest.approx(bias**2 + noise**2, rel=0.05)
     same = target + bias
     assert float(term._loss(same, target, mask, (same, same))) == pytest.approx(bias**2)
+
+
+def test_ssim_defaults_to_the_specular_s_own_and_an_explicit_weight_wins():
+    """SSIM reads a Monte Carlo mean's noise as structure, so the sampled specular fits without it
+    unless a weight is given; the split sum keeps 0.2."""
+    from flashtex.stage2.reconstruction import ReconstructionTerm
+
+    assert compose_recipe("cpu").ssim_weight == 0.2
+    assert compose_recipe("cpu", specular="sampled").ssim_weight == 0.0
+    assert compose_recipe("cpu", specular="sampled", ssim_weight=0.2).ssim_weight == 0.2
+    refs, cams = torch.zeros(1, 8, 8, 3), canonical_cameras()[:1]
+    assert ReconstructionTerm(refs, cams, None).ssim_weight == 0.2
+    assert ReconstructionTerm(refs, cams, None, specular="sampled").ssim_weight == 0.0
+    direct = ReconstructionTerm.from_config(refs, cams, None, OptimizeConfig(specular="sampled"))
+    assert direct.ssim_weight == 0.0
+    assert ReconstructionTerm(refs, cams, None, ssim_weight=0.5, specular="sampled").ssim_weight == 0.5
+    with pytest.raises(ValueError, match="specular must be one of"):
+        compose_recipe("cpu", specular="mirror")
