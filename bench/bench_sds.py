@@ -84,8 +84,8 @@ def sds_iterations(
 ) -> list[dict]:
     """Time ``steps`` SDS iterations of ``term`` (whose guidance is ``timed``) training ``field`` with
     Adam, after one warm-up iteration (it loads the models). Per iteration: ``total``, ``diffusion``
-    (the guidance's residual), ``encoder`` (its forward, plus its backward timed alone on a fresh
-    forward of the same batch) and ``pack`` (everything else), in seconds."""
+    (the guidance's residual), ``encoder`` (its forward in the step, plus its backward timed alone
+    after a fresh forward of the same batch) and ``pack`` (everything else), in seconds."""
     opt = torch.optim.Adam(field.parameters(), lr=0.01)
     config = OptimizeConfig(resolution=resolution, iterations=400)
     rows = []
@@ -99,10 +99,12 @@ def sds_iterations(
             opt.step()
             timed.sync()
             total = time.perf_counter() - t
-            image = term.last_render.clone().requires_grad_(True)
+            # The step's encoder backward runs inside autograd's, so it is timed alone: a fresh
+            # forward of the same batch (not counted: the step's forward already is), then its backward.
+            latents = timed.inner.encode(term.last_render.clone().requires_grad_(True))
             timed.sync()
             tb = time.perf_counter()
-            timed.inner.encode(image).sum().backward()
+            latents.sum().backward()
             timed.sync()
             row = {"total": total, "diffusion": timed.seconds["diffusion"],
                    "encoder": timed.seconds["encode"] + time.perf_counter() - tb}  # fmt: skip
