@@ -79,9 +79,9 @@ def main() -> None:
         a, b = statistics.median(times["split_sum"]), statistics.median(times["sampled"])
         rows.append((name, fraction, a, b))
     print(f"\nreconstruction step, median of {args.steps} (alternating), {torch.get_num_threads()} threads")
-    print(f"{'case':10s} {'pixels':>6s} {'split sum':>10s} {'sampled':>8s} {'ratio':>6s}")
+    print(f"{'case':10s} {'pixels':>6s} {'split sum':>11s} {'sampled':>9s} {'ratio':>6s}")
     for name, fraction, a, b in rows:
-        print(f"{name:10s} {fraction:6g} {a:9.3f}s {b:7.3f}s {b / a:6.2f}")
+        print(f"{name:10s} {fraction:6g} {a:9.3f} s {b:7.3f} s {b / a:6.2f}")
 
 
 if __name__ == "__main__":

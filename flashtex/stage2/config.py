@@ -131,7 +131,7 @@ class OptimizeConfig:
         tooltip="The reconstruction's specular. split_sum: the sky along the mirror direction. sampled: also "
         "the parts of the mesh each pixel's reflection sees, lit as the reference views show them (fitted "
         "without SSIM, which would read its noise as detail); with one material a part it fitted the "
-        "Blender benchmark's metal asset 0.3-0.8 dB closer than the split sum, at about 1.6x the time "
+        "Blender benchmark's metal asset 0.3-0.8 dB closer than the split sum, in 1.6x a run's time "
         "(docs/benchmarks.md, Metals).",
     )  # fmt: skip
     specular_samples: int = setting(
