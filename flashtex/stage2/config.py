@@ -157,12 +157,6 @@ class OptimizeConfig:
         check_settings(self)
 
     @property
-    def ssim(self) -> float:
-        """SSIM's share of the reconstruction loss: ``ssim_weight``, or where it is None the
-        specular's own (:data:`SPECULAR_SSIM`)."""
-        return SPECULAR_SSIM[self.specular] if self.ssim_weight is None else self.ssim_weight
-
-    @property
     def fraction(self) -> float:
         """The share of pixels a step shades (1 where :func:`compose_recipe` has not filled it in)."""
         return 1.0 if self.pixel_fraction is None else self.pixel_fraction
@@ -185,7 +179,7 @@ def compose_recipe(device: torch.device | str, **settings) -> OptimizeConfig:
     if config.pixel_fraction is None:
         config = replace(config, pixel_fraction=auto_pixel_fraction(device, config.resolution))
     if config.ssim_weight is None:
-        config = replace(config, ssim_weight=config.ssim)
+        config = replace(config, ssim_weight=SPECULAR_SSIM[config.specular])
     return config
 
 

@@ -149,7 +149,7 @@ class ReconstructionTerm:
             cameras,
             light,
             weight=config.lambda_recon,
-            ssim_weight=config.ssim,
+            ssim_weight=config.ssim_weight,
             jitter_deg=config.jitter_deg,
             pixel_jitter=config.pixel_jitter,
             occlusion=config.occlusion,
