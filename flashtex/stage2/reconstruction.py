@@ -29,7 +29,6 @@ from ..render.shading import perturb_normal, shade
 from .config import SPECULAR_MODELS, SPECULAR_SSIM, OptimizeConfig
 from .context import StepContext
 from .pixel_tiles import PixelTiles
-from .ssim import masked_pair_ssim_loss, masked_ssim_loss
 
 _D = OptimizeConfig()  # the defaults
 
@@ -101,6 +100,16 @@ def view_masks(
         masks = masks.to(references.device).float().expand(n, h, w)
         alpha = masks if alpha is None else alpha * masks
     return references[..., :3], None if alpha is None else alpha.clamp(0, 1).contiguous()
+
+
+def masked_ssim_loss(a: torch.Tensor, b: torch.Tensor, mask: torch.Tensor, window: int = 11) -> torch.Tensor:
+    """1 - SSIM of (N, H, W, 3) images over the pixels in ``mask`` (N, H, W); background zeroed."""
+    import kornia
+
+    m = mask[..., None].float()
+    ssim_map = kornia.metrics.ssim((a * m).permute(0, 3, 1, 2), (b * m).permute(0, 3, 1, 2), window)
+    weight = mask[:, None].float().expand_as(ssim_map)
+    return 1.0 - (ssim_map * weight).sum() / weight.sum().clamp(min=1.0)
 
 
 class ReconstructionTerm:
@@ -354,9 +363,7 @@ class ReconstructionTerm:
         pair: tuple[torch.Tensor, torch.Tensor] | None = None,
     ) -> torch.Tensor:
         """weight * (L2 + ssim_weight * (1 - SSIM)) over the ``mask`` pixels; 0 when there are none.
-        With ``pair`` (two independent renders whose mean is ``image``) the L2 is ``(a - t)(b - t)``
-        and SSIM the pair's (:func:`~flashtex.stage2.ssim.masked_pair_ssim_loss`): neither counts
-        the renders' noise."""
+        With ``pair`` (two independent renders whose mean is ``image``) the L2 is ``(a - t)(b - t)``."""
         m = mask[..., None].to(image.dtype)
         if pair is None:
             l2 = (((image - target) ** 2) * m).sum() / (3.0 * m.sum()).clamp(min=1.0)
@@ -364,9 +371,5 @@ class ReconstructionTerm:
             l2 = (((pair[0] - target) * (pair[1] - target)) * m).sum() / (3.0 * m.sum()).clamp(min=1.0)
         loss = l2
         if self.ssim_weight > 0:
-            if pair is None:
-                ssim = masked_ssim_loss(image, target, mask)
-            else:
-                ssim = masked_pair_ssim_loss(pair[0], pair[1], target, mask)
-            loss = loss + self.ssim_weight * ssim
+            loss = loss + self.ssim_weight * masked_ssim_loss(image, target, mask)
         return self.weight * loss
