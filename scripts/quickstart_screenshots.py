@@ -12,9 +12,9 @@ from the click on Run to the finished prompt.
 its shipped defaults, which is the time an artist waits.
 
 Headless Chromium draws the frontend in software and keeps a core busy; beside it, a server whose
-torch threads spread over every core waits on that one at each operation (a part fit 9x slower at
-toy sizes). So on Linux with two cores or more the browser gets the last core and the server the
-others (``--no-pin``: share them all).
+torch threads spread over every core waits on that one at each operation (the part fit took 432 s
+at toy sizes so, 31 s at the shipped ones on a core of its own). So on Linux with two cores or
+more the browser gets the last core and the server the others (``--no-pin``: share them all).
 """
 
 from __future__ import annotations
