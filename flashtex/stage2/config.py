@@ -93,7 +93,8 @@ class OptimizeConfig:
         0.0, low=0.0, high=1e4, term="parts",
         tooltip="Holds each separate piece of the mesh near one metallic and roughness, fitted to the "
         "reference views first: what tells copper from orange paint. 0: off, for a mesh whose pieces mix "
-        "materials (a scan, a one-piece model of metal and paint: on such a piece 100 cost 1.8 dB).",
+        "materials (a scan, a one-piece model of metal and paint) or whose metal pieces interlock (a "
+        "chain): on the benchmark's two chains 100 cost 1.8 and 2.5 dB.",
     )  # fmt: skip
     # Fill of the surface no reference view sees, from the nearest seen surface
     # (flashtex.stage2.fill): without it, a reference-only run leaves those parts as its hash grid has
