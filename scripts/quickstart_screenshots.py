@@ -13,7 +13,7 @@ its shipped defaults, which is the time an artist waits.
 
 Headless Chromium draws the frontend in software and keeps a core busy; beside it, a server whose
 torch threads spread over every core waits on that one at each operation (the part fit took 432 s
-at toy sizes so, 31 s at the shipped ones on a core of its own). So on Linux with two cores or
+at toy sizes that way, 31 s at the shipped sizes on a core of its own). So on Linux with two cores or
 more the browser gets the last core and the server the others (``--no-pin``: share them all).
 """
 
